@@ -1,0 +1,61 @@
+cmake_minimum_required(VERSION 3.25)
+project(smc VERSION 0.1.0
+  DESCRIPTION "Sequential Monte Carlo radiance cache for volumetric path tracers"
+  HOMEPAGE_URL "https://example.invalid/smc-radiance-cache"
+  LANGUAGES CXX)
+
+option(SMC_BUILD_TESTS "Build the unit tests" ${PROJECT_IS_TOP_LEVEL})
+option(SMC_BUILD_EXAMPLES "Build the examples" ${PROJECT_IS_TOP_LEVEL})
+option(SMC_BUILD_BENCHMARKS "Build the benchmarks" ${PROJECT_IS_TOP_LEVEL})
+option(SMC_INSTALL "Generate the install rules" ${PROJECT_IS_TOP_LEVEL})
+
+find_package(glm CONFIG REQUIRED)
+
+# ---- the library: header-only, C++17, GLM only --------------------------------------------
+add_library(smc INTERFACE)
+add_library(smc::smc ALIAS smc)
+target_compile_features(smc INTERFACE cxx_std_17)
+target_include_directories(smc INTERFACE
+  $<BUILD_INTERFACE:${CMAKE_CURRENT_SOURCE_DIR}/include>
+  $<INSTALL_INTERFACE:${CMAKE_INSTALL_INCLUDEDIR}>)
+target_link_libraries(smc INTERFACE glm::glm)
+
+# ---- warnings for everything this project compiles itself (never forced on consumers) -----
+if(PROJECT_IS_TOP_LEVEL)
+  include(cmake/sanitizers.cmake)  # smc_sanitizers
+  add_library(smc_warnings INTERFACE)
+  target_compile_options(smc_warnings INTERFACE -Wall -Wextra -Wpedantic -Werror
+    -Wshadow -Wconversion -Wno-sign-conversion)
+  target_link_libraries(smc_warnings INTERFACE smc_sanitizers)
+endif()
+
+if(SMC_BUILD_TESTS)
+  enable_testing()
+  add_subdirectory(tests)
+endif()
+if(SMC_BUILD_EXAMPLES)
+  add_subdirectory(examples)
+endif()
+if(SMC_BUILD_BENCHMARKS)
+  add_subdirectory(bench)
+endif()
+
+# ---- install + package config (find_package(smc CONFIG)) ----------------------------------
+if(SMC_INSTALL)
+  include(GNUInstallDirs)
+  include(CMakePackageConfigHelpers)
+  install(DIRECTORY include/smc DESTINATION ${CMAKE_INSTALL_INCLUDEDIR})
+  install(TARGETS smc EXPORT smcTargets)
+  install(EXPORT smcTargets NAMESPACE smc::
+    DESTINATION ${CMAKE_INSTALL_DATADIR}/cmake/smc)
+  configure_package_config_file(cmake/smcConfig.cmake.in
+    ${CMAKE_CURRENT_BINARY_DIR}/smcConfig.cmake
+    INSTALL_DESTINATION ${CMAKE_INSTALL_DATADIR}/cmake/smc)
+  # header-only: any architecture may use the installed copy
+  write_basic_package_version_file(${CMAKE_CURRENT_BINARY_DIR}/smcConfigVersion.cmake
+    COMPATIBILITY SameMinorVersion ARCH_INDEPENDENT)
+  install(FILES ${CMAKE_CURRENT_BINARY_DIR}/smcConfig.cmake
+    ${CMAKE_CURRENT_BINARY_DIR}/smcConfigVersion.cmake
+    DESTINATION ${CMAKE_INSTALL_DATADIR}/cmake/smc)
+  install(FILES LICENSE DESTINATION ${CMAKE_INSTALL_DATADIR}/doc/smc)
+endif()

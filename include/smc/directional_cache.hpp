@@ -1,0 +1,202 @@
+// One leaf's directional radiance cache (§4.1-§4.2; method.md §4).
+//
+// W × H cells over the (s, t) grid of direction.hpp. Each cell k holds
+//   c_k : a spectrum coefficient of the B-spline control variate g̃ (bspline_grid),
+//   q_k : a scalar PDF coefficient ≥ 0, a leaf of a partial_sum_tree,
+//   C_k : a record counter.
+// Queries: sample(u) → (ω, pdf), pdf(ω), radiance(ω) = g̃(ω), mean() = G.
+//
+// record(ω, L), exactly as method.md §4:
+//   1. g̃ = the control variate in use at ω, evaluated before the update (bilinear for cv2,
+//      c_k for cv1, 0 for cv0, so that q then learns |L|);
+//   2. r = mean over channels of |L - g̃|;
+//   3. q_k += (r - q_k)/(C_k + 1),  c_k += (L - c_k)/(C_k + 1),  C_k += 1
+//      (weights 1/(C+1) and C/(C+1), computed in double: huge finite values cannot overflow).
+// Negative finite L is a legitimate record (a deeper vertex's control-variate estimate) and is
+// averaged in unclamped; q uses |L - g̃| ≥ 0. A record with a non-finite L, or a zero or
+// non-finite direction, is rejected, counted (rejected_records()) and changes nothing: the
+// cache never holds NaN or Inf. r is capped at max_pdf_coefficient so partial sums stay finite.
+//
+// The PDF (is1): p(ω) = q_k / Σq · (W·H / 4π) in cell k, sampled by descending the tree.
+// Decision (generalising the paper's "uniform while the PDF is not relevant", §4.3): while
+// any q_k is 0 (so also at Σq = 0) the cache samples and reports the uniform density 1/4π,
+// which keeps p > 0 wherever f - g may be non-zero. The count of zero cells is kept in O(1).
+#pragma once
+
+#include "smc/bspline_grid.hpp"
+#include "smc/direction.hpp"
+#include "smc/partial_sum_tree.hpp"
+#include "smc/spectrum.hpp"
+
+#include <algorithm>
+#include <cassert>
+#include <cstdint>
+#include <limits>
+#include <vector>
+
+namespace smc {
+
+template <typename Spectrum = glm::vec3>
+class directional_cache {
+ public:
+  using spectrum = Spectrum;
+  using scalar = scalar_of<Spectrum>;
+  using traits = spectrum_traits<Spectrum>;
+  using pdf_tree = partial_sum_tree<scalar>;
+  using counter_type = std::uint32_t;
+
+  // Cap on a PDF sample r: 2^32 cells of this value still sum to a finite number.
+  static constexpr scalar max_pdf_coefficient = std::numeric_limits<scalar>::max() / scalar(4294967296.0);
+
+  struct sample_result {
+    glm::vec3 direction;  // unit trace direction ω_i
+    float pdf;            // density in solid angle, > 0
+    std::uint32_t cell;   // cell the direction was drawn in
+  };
+
+  explicit directional_cache(grid_shape shape = {2, 1}) { reset(shape); }
+
+  // All cells zero (c = 0, q = 0, C = 0).
+  void reset(grid_shape shape) {
+    grid_.reset(shape);
+    tree_.resize(shape.cells());
+    counters_.assign(shape.cells(), 0);
+    counter_sum_ = 0;
+    zero_q_cells_ = shape.cells();
+  }
+
+  grid_shape shape() const { return grid_.shape(); }
+  std::uint32_t cells() const { return grid_.size(); }
+  const bspline_grid<Spectrum>& control_variate() const { return grid_; }
+  const pdf_tree& pdf_coefficients() const { return tree_; }
+  const Spectrum& coefficient(std::uint32_t k) const { return grid_.coefficient(k); }
+  scalar pdf_coefficient(std::uint32_t k) const { return tree_.leaf(k); }
+  counter_type counter(std::uint32_t k) const { return counters_[k]; }
+
+  // Σ C_k and its mean over cells, O(1) (the refinement criterion, §4.4).
+  std::uint64_t counter_sum() const { return counter_sum_; }
+  double mean_counter() const { return double(counter_sum_) / double(cells()); }
+  // Records refused for a non-finite radiance or direction.
+  std::uint64_t rejected_records() const { return rejected_; }
+  // True while some q_k is 0: sampling is then uniform.
+  bool uses_uniform_pdf() const { return zero_q_cells_ != 0; }
+
+  // G: the integral of g̃/4π over the sphere, i.e. the mean coefficient (§4.1).
+  Spectrum mean() const { return grid_.mean(); }
+
+  // g̃(ω) for the given control-variate order (default: the paper's order 1).
+  template <cv_order Order = cv_order::linear>
+  Spectrum radiance(const glm::vec3& w) const {
+    return grid_.template evaluate<Order>(direction_to_st(w));
+  }
+
+  // Density of sample() in solid angle at a direction, and in cell k.
+  float pdf(const glm::vec3& w) const { return cell_pdf(cell_of_direction(w, shape())); }
+  float cell_pdf(std::uint32_t k) const {
+    if (uses_uniform_pdf()) return inv_four_pi;
+    return float(tree_.leaf(k) / tree_.total()) * float(cells()) * inv_four_pi;
+  }
+
+  // Draws ω with density pdf(ω) from u ∈ [0, 1)²: u.x picks the cell through the tree (its
+  // remainder places s inside the cell), u.y places t.
+  sample_result sample(const glm::vec2& u) const {
+    const auto pick = uses_uniform_pdf() ? tree_.sample_uniform(scalar(u.x)) : tree_.sample(scalar(u.x));
+    const glm::vec2 st = sample_cell_st(pick.leaf, shape(), {float(pick.remapped_u), u.y});
+    return {st_to_direction(st), cell_pdf(pick.leaf), pick.leaf};
+  }
+
+  // Adds a record L in direction w (method.md §4); false (and counted) when rejected.
+  template <cv_order Order = cv_order::linear>
+  bool record(const glm::vec3& w, const Spectrum& L) {
+    if (!is_finite(L) || !valid_direction(w)) return reject();
+    const glm::vec2 st = direction_to_st(w);
+    return record_in_cell(cell_of(st, shape()), L, grid_.template evaluate<Order>(st));
+  }
+
+  // Adds a record to cell k with the control-variate value g already evaluated (e.g. the g̃
+  // an estimator computed at query time, to save a second evaluation).
+  bool record_in_cell(std::uint32_t k, const Spectrum& L, const Spectrum& g) {
+    assert(k < cells());
+    if (!is_finite(L) || !is_finite(g)) return reject();
+    const counter_type C = counters_[k];
+    const double weight = 1.0 / (double(C) + 1.0);
+    // Step 2-3: running averages c += (L - c)/(C+1), q += (r - q)/(C+1).
+    const double r = std::min(mean_abs_difference(L, g), double(max_pdf_coefficient));
+    const double q_old = double(tree_.leaf(k));
+    const auto q_new = scalar(q_old + (r - q_old) * weight);
+    Spectrum c = grid_.coefficient(k);
+    for (int ch = 0; ch < traits::channels; ++ch) {
+      const double old = double(traits::get(c, ch));
+      traits::set(c, ch, scalar(old + (double(traits::get(L, ch)) - old) * weight));
+    }
+    grid_.set(k, c);
+    set_q(k, q_new);
+    if (C != std::numeric_limits<counter_type>::max()) {
+      counters_[k] = C + 1;
+      ++counter_sum_;
+    }
+    return true;
+  }
+
+  // 2W × 2H, each cell's c, q and C copied into its four sub-cells: mean() and pdf(ω) as a
+  // function of ω are unchanged; the counter sum is multiplied by 4, its mean unchanged.
+  void refine() {
+    const grid_shape old = shape();
+    std::vector<scalar> q(std::size_t(old.cells()) * 4);
+    std::vector<counter_type> counts(q.size());
+    const std::uint32_t fine_w = 2 * old.width;
+    for (std::uint32_t j = 0; j < 2 * old.height; ++j)
+      for (std::uint32_t i = 0; i < fine_w; ++i) {
+        const std::uint32_t parent = (j / 2) * old.width + i / 2;
+        q[j * fine_w + i] = tree_.leaf(parent);
+        counts[j * fine_w + i] = counters_[parent];
+      }
+    grid_.refine();
+    tree_.resize(grid_.size());
+    tree_.assign(q);
+    counters_.swap(counts);
+    counter_sum_ *= 4;
+    zero_q_cells_ *= 4;
+  }
+
+  // C_k ← max(1, ⌊C_k / d⌋) for every cell (d = 32 after a split, §4.3): old data keep some
+  // weight, and no counter is 0 afterwards.
+  void divide_counters(counter_type d) {
+    assert(d >= 1);
+    counter_sum_ = 0;
+    for (auto& C : counters_) {
+      C = std::max<counter_type>(1, C / std::max<counter_type>(d, 1));
+      counter_sum_ += C;
+    }
+  }
+
+  // Bytes of the allocations behind this cache (capacities, plus the object itself).
+  std::size_t bytes() const {
+    return sizeof(*this) + grid_.bytes() + tree_.bytes() + counters_.capacity() * sizeof(counter_type);
+  }
+
+ private:
+  static bool valid_direction(const glm::vec3& w) {
+    const float len2 = glm::dot(w, w);
+    return len2 > 0.0f && std::isfinite(len2);
+  }
+  bool reject() {
+    ++rejected_;
+    return false;
+  }
+  void set_q(std::uint32_t k, scalar q) {
+    const bool was_zero = !(tree_.leaf(k) > scalar(0));
+    tree_.set(k, q);
+    const bool is_zero = !(tree_.leaf(k) > scalar(0));
+    zero_q_cells_ += std::uint32_t(is_zero) - std::uint32_t(was_zero);
+  }
+
+  bspline_grid<Spectrum> grid_;
+  pdf_tree tree_;
+  std::vector<counter_type> counters_;
+  std::uint64_t counter_sum_ = 0;
+  std::uint64_t rejected_ = 0;
+  std::uint32_t zero_q_cells_ = 0;
+};
+
+}  // namespace smc

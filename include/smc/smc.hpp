@@ -1,0 +1,9 @@
+// Umbrella header: the whole library.
+#pragma once
+
+#include "smc/bspline_grid.hpp"
+#include "smc/direction.hpp"
+#include "smc/directional_cache.hpp"
+#include "smc/partial_sum_tree.hpp"
+#include "smc/random.hpp"
+#include "smc/spectrum.hpp"

@@ -1,0 +1,89 @@
+// Spectrum adaptor: the few operations the cache needs from a radiance type.
+//
+// Supported out of the box: an arithmetic scalar (float, double: one channel) and any
+// glm::vec<L, T> (glm::vec3 for RGB). Other spectrum types plug in by specialising
+// smc::spectrum_traits with the same members (the nanoflann-style adaptor concept):
+//   scalar, wide (a spectrum of doubles for exact sums), channels, zero(), get(), set().
+#pragma once
+
+#include <glm/vec2.hpp>
+#include <glm/vec3.hpp>
+#include <glm/vec4.hpp>
+
+#include <cmath>
+#include <type_traits>
+
+namespace smc {
+
+template <typename S, typename Enable = void>
+struct spectrum_traits;
+
+// One channel: float or double.
+template <typename S>
+struct spectrum_traits<S, std::enable_if_t<std::is_floating_point_v<S>>> {
+  using scalar = S;
+  using wide = double;
+  static constexpr int channels = 1;
+  static constexpr S zero() { return S(0); }
+  static scalar get(const S& s, int) { return s; }
+  static void set(S& s, int, scalar v) { s = v; }
+};
+
+// glm::vec<L, T, Q>: L channels.
+template <glm::length_t L, typename T, glm::qualifier Q>
+struct spectrum_traits<glm::vec<L, T, Q>, std::enable_if_t<std::is_floating_point_v<T>>> {
+  using scalar = T;
+  using wide = glm::vec<L, double, Q>;
+  static constexpr int channels = int(L);
+  static glm::vec<L, T, Q> zero() { return glm::vec<L, T, Q>(T(0)); }
+  static scalar get(const glm::vec<L, T, Q>& s, int c) { return s[c]; }
+  static void set(glm::vec<L, T, Q>& s, int c, scalar v) { s[c] = v; }
+};
+
+template <typename S>
+using scalar_of = typename spectrum_traits<S>::scalar;
+
+template <typename S>
+using wide_of = typename spectrum_traits<S>::wide;
+
+template <typename S>
+constexpr int channels_of = spectrum_traits<S>::channels;
+
+// Converts channel by channel between two spectrum types of the same channel count.
+template <typename To, typename From>
+To convert_spectrum(const From& from) {
+  static_assert(channels_of<To> == channels_of<From>, "channel counts differ");
+  To to = spectrum_traits<To>::zero();
+  for (int c = 0; c < channels_of<From>; ++c)
+    spectrum_traits<To>::set(to, c, scalar_of<To>(spectrum_traits<From>::get(from, c)));
+  return to;
+}
+
+// True when every channel is finite (no NaN, no ±Inf).
+template <typename S>
+bool is_finite(const S& s) {
+  for (int c = 0; c < channels_of<S>; ++c)
+    if (!std::isfinite(spectrum_traits<S>::get(s, c))) return false;
+  return true;
+}
+
+// Mean over channels of |a - b| (method.md §4 step 2), in double: huge finite inputs cannot
+// overflow.
+template <typename A, typename B>
+double mean_abs_difference(const A& a, const B& b) {
+  static_assert(channels_of<A> == channels_of<B>, "channel counts differ");
+  double sum = 0.0;
+  for (int c = 0; c < channels_of<A>; ++c)
+    sum += std::abs(double(spectrum_traits<A>::get(a, c)) - double(spectrum_traits<B>::get(b, c)));
+  return sum / channels_of<A>;
+}
+
+// Mean over channels.
+template <typename S>
+double channel_mean(const S& s) {
+  double sum = 0.0;
+  for (int c = 0; c < channels_of<S>; ++c) sum += double(spectrum_traits<S>::get(s, c));
+  return sum / channels_of<S>;
+}
+
+}  // namespace smc

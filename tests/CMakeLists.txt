@@ -1,0 +1,20 @@
+find_package(Catch2 2 CONFIG REQUIRED)
+include(Catch)
+
+# Catch2's own main is third-party code: sanitizers yes, our -Werror no (g++ 12 -O1 reports
+# a false maybe-uninitialized inside libstdc++'s <regex> there).
+add_library(smc_test_main OBJECT test_main.cpp)
+target_link_libraries(smc_test_main PUBLIC Catch2::Catch2 smc::smc smc_sanitizers)
+
+set(SMC_TESTS
+  test_statistics
+  test_direction
+  test_partial_sum_tree
+  test_bspline_grid
+  test_directional_cache
+)
+foreach(name IN LISTS SMC_TESTS)
+  add_executable(${name} ${name}.cpp)
+  target_link_libraries(${name} PRIVATE smc_test_main smc_warnings)
+  catch_discover_tests(${name} PROPERTIES TIMEOUT 300)
+endforeach()

@@ -1,0 +1,134 @@
+#include "smc/partial_sum_tree.hpp"
+#include "smc/random.hpp"
+
+#include "statistics.hpp"
+
+#include <catch2/catch.hpp>
+
+#include <cmath>
+#include <limits>
+#include <vector>
+
+using namespace smc;
+
+using tree_f1 = partial_sum_tree<float, 1>;  // the paper's 2N-1 tree
+using tree_f4 = partial_sum_tree<float, 4>;  // the default
+using tree_f8 = partial_sum_tree<float, 8>;
+using tree_d4 = partial_sum_tree<double, 4>;
+
+namespace {
+template <typename Tree>
+Tree fresh_copy(const Tree& t) {
+  std::vector<typename Tree::value_type> v(t.size());
+  for (std::uint32_t i = 0; i < t.size(); ++i) v[i] = t.leaf(i);
+  Tree u(t.size());
+  u.assign(v);
+  return u;
+}
+}  // namespace
+
+TEMPLATE_TEST_CASE("partial sums are exact after random updates", "[partial_sum_tree]", tree_f1,
+                   tree_f4, tree_f8, tree_d4) {
+  using T = typename TestType::value_type;
+  pcg32 rng(1, 1);
+  for (std::uint32_t n : {1u, 2u, 3u, 5u, 17u, 100u, 512u, 1000u, 4096u}) {
+    TestType tree(n);
+    CHECK(tree.size() == n);
+    CHECK(tree.total() == T(0));
+    for (int step = 0; step < 20000; ++step) {
+      const std::uint32_t i = rng.next_uint() % n;
+      if (step % 3 == 0)
+        tree.add(i, T(rng.next_float()));
+      else
+        tree.set(i, T(rng.next_float() * 10.0f));
+    }
+    // no drift: the maintained root equals a from-scratch rebuild bit for bit
+    const TestType rebuilt = fresh_copy(tree);
+    CHECK(tree.total() == rebuilt.total());
+    double exact = 0.0;
+    for (std::uint32_t i = 0; i < n; ++i) exact += double(tree.leaf(i));
+    CHECK(std::abs(double(tree.total()) - exact) <= 1e-6 * exact);
+  }
+}
+
+TEMPLATE_TEST_CASE("sampling frequencies follow the leaf values (chi2)", "[partial_sum_tree]",
+                   tree_f1, tree_f4, tree_f8, tree_d4) {
+  using T = typename TestType::value_type;
+  pcg32 rng(2, 3);
+  for (std::uint32_t n : {2u, 7u, 64u, 333u}) {
+    TestType tree(n);
+    std::vector<double> value(n);
+    for (std::uint32_t i = 0; i < n; ++i) {
+      // a spread of magnitudes, some exact zeros
+      value[i] = (i % 5 == 3) ? 0.0 : std::pow(double(rng.next_float()) + 0.01, 3.0);
+      tree.set(i, T(value[i]));
+    }
+    double tot = 0.0;
+    for (double v : value) tot += v;
+    const int samples = 200000;
+    std::vector<double> observed(n, 0.0), expected(n);
+    std::vector<double> remap_hist(10, 0.0);
+    for (int s = 0; s < samples; ++s) {
+      const auto r = tree.sample(T(rng.next_float()));
+      REQUIRE(r.leaf < n);
+      REQUIRE(r.remapped_u >= T(0));
+      REQUIRE(r.remapped_u < T(1));
+      observed[r.leaf] += 1.0;
+      remap_hist[std::min<std::size_t>(9, std::size_t(r.remapped_u * T(10)))] += 1.0;
+    }
+    for (std::uint32_t i = 0; i < n; ++i) {
+      expected[i] = samples * value[i] / tot;
+      CHECK(std::abs(double(tree.probability(i)) - value[i] / tot) <= 1e-5);
+    }
+    const auto res = smc_test::chi2_test(observed, expected);
+    INFO("n = " << n << ", chi2 = " << res.statistic << ", dof = " << res.dof);
+    CHECK(res.impossible == 0);
+    CHECK(res.p_value >= smc_test::test_alpha);
+    // the remapped u is uniform on [0, 1)
+    const auto ru = smc_test::chi2_test(remap_hist, std::vector<double>(10, samples / 10.0));
+    CHECK(ru.p_value >= smc_test::test_alpha);
+  }
+}
+
+TEMPLATE_TEST_CASE("zero leaves are never drawn, even at the edges of u", "[partial_sum_tree]",
+                   tree_f1, tree_f4) {
+  using T = typename TestType::value_type;
+  TestType tree(9);
+  tree.set(0, T(0));
+  tree.set(4, T(1));
+  tree.set(8, T(1e-30));
+  for (T u : {T(0), T(0.5), T(0.9999999), std::nextafter(T(1), T(0))}) {
+    const auto r = tree.sample(u);
+    CHECK((r.leaf == 4 || r.leaf == 8));
+  }
+  // x landing exactly on a boundary followed by zero leaves
+  TestType edge(8);
+  edge.set(1, T(1));
+  for (int k = 0; k < 1000; ++k) {
+    const auto r = edge.sample(T(k) / T(1000));
+    CHECK(r.leaf == 1);
+  }
+}
+
+TEST_CASE("total 0 falls back to the uniform distribution", "[partial_sum_tree]") {
+  tree_f4 tree(6);
+  CHECK(tree.total() == 0.0f);
+  CHECK(tree.probability(3) == Approx(1.0f / 6.0f));
+  std::vector<double> observed(6, 0.0);
+  pcg32 rng(4, 4);
+  for (int s = 0; s < 60000; ++s) observed[tree.sample(rng.next_float()).leaf] += 1.0;
+  const auto res = smc_test::chi2_test(observed, std::vector<double>(6, 10000.0));
+  CHECK(res.p_value >= smc_test::test_alpha);
+  // setting and clearing a leaf returns there
+  tree.set(2, 5.0f);
+  CHECK(tree.sample(0.7f).leaf == 2);
+  tree.set(2, 0.0f);
+  CHECK(tree.total() == 0.0f);
+}
+
+TEST_CASE("memory: 1.5 values per leaf for bucket 4, 3 for the bucket-1 comparison tree", "[partial_sum_tree]") {
+  const tree_f4 b4(1024);
+  const tree_f1 b1(1024);
+  CHECK(b4.bytes() == (1024 + 2 * 256) * sizeof(float));
+  CHECK(b1.bytes() == (1024 + 2 * 1024) * sizeof(float));
+}
