@@ -86,8 +86,10 @@ int main() {
   std::printf("is0_cv0 = plain MC, is1_cv2 = SMC with one learning directional cache\n\n");
   const auto start = std::chrono::steady_clock::now();
   std::vector<run_result> results;
-  for (int r = 0; r < runs; ++r) results.push_back(run(std::uint64_t(r + 1), samples, threshold, max_refinements));
-  const double secs = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+  for (int r = 0; r < runs; ++r)
+    results.push_back(run(std::uint64_t(r + 1), samples, threshold, max_refinements));
+  const double secs =
+      std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
   std::printf("%10s %12s %12s %8s\n", "N", "RMSE mc", "RMSE smc", "ratio");
   for (std::size_t i = 0; i < results[0].sq_err_mc.size(); ++i) {
     double mc = 0.0, smc_ = 0.0;
@@ -106,7 +108,9 @@ int main() {
   std::printf("cache             : %ux%u = %u cells, %zu bytes (%.1f B/cell), mean counter %.1f\n",
               cache.shape().width, cache.shape().height, cache.cells(), cache.bytes(),
               double(cache.bytes()) / cache.cells(), cache.mean_counter());
-  std::printf("rejected records  : %llu\n", static_cast<unsigned long long>(cache.rejected_records()));
-  std::printf("time              : %.3f s for %d x %d samples of each estimator\n", secs, runs, samples);
+  std::printf("rejected records  : %llu\n",
+              static_cast<unsigned long long>(cache.rejected_records()));
+  std::printf("time              : %.3f s for %d x %d samples of each estimator\n", secs, runs,
+              samples);
   return 0;
 }

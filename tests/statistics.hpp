@@ -96,7 +96,8 @@ inline chi2_result chi2_test(const std::vector<double>& observed,
     ++bins;
   }
   res.dof = bins - 1;
-  res.p_value = res.impossible > 0 ? 0.0 : (res.dof > 0 ? chi2_survival(res.statistic, res.dof) : 1.0);
+  res.p_value =
+      res.impossible > 0 ? 0.0 : (res.dof > 0 ? chi2_survival(res.statistic, res.dof) : 1.0);
   return res;
 }
 

@@ -53,7 +53,8 @@ double quadrature_mean(const bspline_grid<S>& grid, int sub) {
 TEMPLATE_TEST_CASE("mean() equals a fine quadrature of g over the sphere", "[bspline_grid]", float,
                    glm::vec3) {
   pcg32 rng(21, 1);
-  const grid_shape shapes[] = {{2, 1}, {1, 1}, {2, 2}, {4, 2}, {3, 7}, {8, 4}, {16, 8}, {32, 16}, {64, 32}};
+  const grid_shape shapes[] = {{2, 1}, {1, 1},  {2, 2},   {4, 2},  {3, 7},
+                               {8, 4}, {16, 8}, {32, 16}, {64, 32}};
   for (grid_shape g : shapes) {
     const auto grid = random_grid<TestType>(g, rng);
     double scale = 0.0;
@@ -89,11 +90,13 @@ TEMPLATE_TEST_CASE("g is continuous across the seam and at the poles", "[bspline
     // continuity everywhere: a small step moves g by at most (Lipschitz bound) · step
     const float h = 1e-4f;
     float lipschitz = 0.0f;
-    for (std::uint32_t k = 0; k < g.cells(); ++k) lipschitz = std::max(lipschitz, max_abs_diff(grid.coefficient(k), TestType(0.0f)));
+    for (std::uint32_t k = 0; k < g.cells(); ++k)
+      lipschitz = std::max(lipschitz, max_abs_diff(grid.coefficient(k), TestType(0.0f)));
     lipschitz *= 4.0f * float(std::max(g.width, g.height));
     for (int n = 0; n < 2000; ++n) {
       const glm::vec2 st{rng.next_float(), rng.next_float() * (1.0f - h)};
-      CHECK(max_abs_diff(grid.evaluate_linear(st), grid.evaluate_linear(st + glm::vec2(h, h))) <= 2.0f * lipschitz * h + 1e-5f);
+      CHECK(max_abs_diff(grid.evaluate_linear(st), grid.evaluate_linear(st + glm::vec2(h, h))) <=
+            2.0f * lipschitz * h + 1e-5f);
     }
   }
 }
@@ -104,7 +107,8 @@ TEST_CASE("g interpolates the coefficients at the cell centres", "[bspline_grid]
   const auto grid = random_grid<glm::vec3>(g, rng);
   for (std::uint32_t j = 0; j < g.height; ++j)
     for (std::uint32_t i = 0; i < g.width; ++i) {
-      const glm::vec2 centre{(float(i) + 0.5f) / float(g.width), (float(j) + 0.5f) / float(g.height)};
+      const glm::vec2 centre{(float(i) + 0.5f) / float(g.width),
+                             (float(j) + 0.5f) / float(g.height)};
       const glm::vec3 c = grid.coefficient(j * g.width + i);
       CHECK(max_abs_diff(grid.evaluate_linear(centre), c) <= 1e-5f);
       CHECK(grid.evaluate<cv_order::constant>(centre) == c);
@@ -112,7 +116,8 @@ TEST_CASE("g interpolates the coefficients at the cell centres", "[bspline_grid]
     }
 }
 
-TEST_CASE("refine() copies each coefficient into four sub-cells and keeps the mean", "[bspline_grid]") {
+TEST_CASE("refine() copies each coefficient into four sub-cells and keeps the mean",
+          "[bspline_grid]") {
   pcg32 rng(24, 4);
   auto grid = random_grid<glm::vec3>({4, 2}, rng);
   const glm::vec3 before = grid.mean();
@@ -134,7 +139,8 @@ TEST_CASE("maintained mean does not drift over 10^7 random writes", "[bspline_gr
     const std::uint32_t k = rng.next_uint() % g.cells();
     // mixed magnitudes and signs, the hard case for a running sum
     const float mag = (n % 1000 == 0) ? 1e6f : 1.0f;
-    grid.set(k, glm::vec3(mag * (2.0f * rng.next_float() - 1.0f), rng.next_float(), -rng.next_float()));
+    grid.set(
+        k, glm::vec3(mag * (2.0f * rng.next_float() - 1.0f), rng.next_float(), -rng.next_float()));
   }
   const glm::vec3 maintained = grid.mean();
   const glm::vec3 p0 = grid.polar_value(0), p1 = grid.polar_value(1);

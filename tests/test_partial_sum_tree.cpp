@@ -11,10 +11,11 @@
 
 using namespace smc;
 
-using tree_f1 = partial_sum_tree<float, 1>;  // the paper's 2N-1 tree
-using tree_f4 = partial_sum_tree<float, 4>;  // the default
-using tree_f8 = partial_sum_tree<float, 8>;
-using tree_d4 = partial_sum_tree<double, 4>;
+using tree_f1 = partial_sum_tree<float, 2, 1>;  // the paper's binary tree
+using tree_f4 = partial_sum_tree<float>;        // the default (fanout 8, buckets of 4)
+using tree_f8 = partial_sum_tree<float, 16, 8>;
+using tree_d4 = partial_sum_tree<double, 4, 4>;
+using tree_f3 = partial_sum_tree<float, 3, 2>;  // odd fanout: padding on every level
 
 namespace {
 template <typename Tree>
@@ -28,7 +29,7 @@ Tree fresh_copy(const Tree& t) {
 }  // namespace
 
 TEMPLATE_TEST_CASE("partial sums are exact after random updates", "[partial_sum_tree]", tree_f1,
-                   tree_f4, tree_f8, tree_d4) {
+                   tree_f4, tree_f8, tree_d4, tree_f3) {
   using T = typename TestType::value_type;
   pcg32 rng(1, 1);
   for (std::uint32_t n : {1u, 2u, 3u, 5u, 17u, 100u, 512u, 1000u, 4096u}) {
@@ -52,7 +53,7 @@ TEMPLATE_TEST_CASE("partial sums are exact after random updates", "[partial_sum_
 }
 
 TEMPLATE_TEST_CASE("sampling frequencies follow the leaf values (chi2)", "[partial_sum_tree]",
-                   tree_f1, tree_f4, tree_f8, tree_d4) {
+                   tree_f1, tree_f4, tree_f8, tree_d4, tree_f3) {
   using T = typename TestType::value_type;
   pcg32 rng(2, 3);
   for (std::uint32_t n : {2u, 7u, 64u, 333u}) {
@@ -91,7 +92,7 @@ TEMPLATE_TEST_CASE("sampling frequencies follow the leaf values (chi2)", "[parti
 }
 
 TEMPLATE_TEST_CASE("zero leaves are never drawn, even at the edges of u", "[partial_sum_tree]",
-                   tree_f1, tree_f4) {
+                   tree_f1, tree_f4, tree_f3) {
   using T = typename TestType::value_type;
   TestType tree(9);
   tree.set(0, T(0));
@@ -126,9 +127,11 @@ TEST_CASE("total 0 falls back to the uniform distribution", "[partial_sum_tree]"
   CHECK(tree.total() == 0.0f);
 }
 
-TEST_CASE("memory: 1.5 values per leaf for bucket 4, 3 for the bucket-1 comparison tree", "[partial_sum_tree]") {
-  const tree_f4 b4(1024);
-  const tree_f1 b1(1024);
-  CHECK(b4.bytes() == (1024 + 2 * 256) * sizeof(float));
-  CHECK(b1.bytes() == (1024 + 2 * 1024) * sizeof(float));
+TEST_CASE("memory: about 1.6 values per leaf for the default tree", "[partial_sum_tree]") {
+  // 1024 leaves, buckets of 4: 256 bucket sums, then prefix levels of 256, 32 and 8 values
+  const tree_f4 tree(1024);
+  CHECK(tree.bytes() == (1024 + 256 + 256 + 32 + 8) * sizeof(float));
+  // the paper's binary tree: N leaves, N bucket sums (B = 1), then N, N/2, ... prefixes
+  const tree_f1 binary(8);
+  CHECK(binary.bytes() == (8 + 8 + 8 + 4 + 2) * sizeof(float));
 }

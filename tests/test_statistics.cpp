@@ -16,11 +16,13 @@ TEST_CASE("gamma_q matches closed forms and tables", "[statistics]") {
 }
 
 TEST_CASE("chi2 survival function matches critical values", "[statistics]") {
-  struct row { double x, dof, p; };
+  struct row {
+    double x, dof, p;
+  };
   // Standard table values (Abramowitz & Stegun 26.8; NIST handbook 1.3.6.7.4).
-  const row table[] = {{3.841459, 1, 0.05},    {6.634897, 1, 0.01},   {13.815511, 2, 0.001},
-                       {18.307038, 10, 0.05},  {23.209251, 10, 0.01}, {124.342113, 100, 0.05},
-                       {67.504807, 50, 0.05},  {1.610308, 5, 0.9}};
+  const row table[] = {{3.841459, 1, 0.05},   {6.634897, 1, 0.01},   {13.815511, 2, 0.001},
+                       {18.307038, 10, 0.05}, {23.209251, 10, 0.01}, {124.342113, 100, 0.05},
+                       {67.504807, 50, 0.05}, {1.610308, 5, 0.9}};
   for (const auto& r : table) {
     const double p = chi2_survival(r.x, r.dof);
     CHECK(std::abs(p - r.p) <= 1e-4 * r.p);

@@ -55,8 +55,7 @@ class bspline_grid {
     assert(k < size());
     const std::uint32_t row = k / shape_.width;
     for (int c = 0; c < traits::channels; ++c) {
-      const double delta =
-          double(traits::get(value, c)) - double(traits::get(coeffs_[k], c));
+      const double delta = double(traits::get(value, c)) - double(traits::get(coeffs_[k], c));
       add_to(sum_, c, delta);
       if (row == 0) add_to(row_sum_[0], c, delta);
       if (row == shape_.height - 1) add_to(row_sum_[1], c, delta);
@@ -151,7 +150,9 @@ class bspline_grid {
   static void zero_wide(wide& w) {
     for (int c = 0; c < traits::channels; ++c) wide_traits::set(w, c, 0.0);
   }
-  static void add_to(wide& w, int c, double v) { wide_traits::set(w, c, wide_traits::get(w, c) + v); }
+  static void add_to(wide& w, int c, double v) {
+    wide_traits::set(w, c, wide_traits::get(w, c) + v);
+  }
   static Spectrum scaled(const wide& w, double f) {
     Spectrum s = traits::zero();
     for (int c = 0; c < traits::channels; ++c)

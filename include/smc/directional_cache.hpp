@@ -46,10 +46,12 @@ class directional_cache {
   using counter_type = std::uint32_t;
 
   // Cap on a PDF sample r: 2^32 cells of this value still sum to a finite number.
-  static constexpr scalar max_pdf_coefficient = std::numeric_limits<scalar>::max() / scalar(4294967296.0);
+  static constexpr scalar max_pdf_coefficient =
+      std::numeric_limits<scalar>::max() / scalar(4294967296.0);
 
   struct sample_result {
     glm::vec3 direction;  // unit trace direction ω_i
+    glm::vec2 st;         // its (s, t), for radiance_at() without a second atan2
     float pdf;            // density in solid angle, > 0
     std::uint32_t cell;   // cell the direction was drawn in
   };
@@ -87,7 +89,12 @@ class directional_cache {
   // g̃(ω) for the given control-variate order (default: the paper's order 1).
   template <cv_order Order = cv_order::linear>
   Spectrum radiance(const glm::vec3& w) const {
-    return grid_.template evaluate<Order>(direction_to_st(w));
+    return radiance_at<Order>(direction_to_st(w));
+  }
+  // g̃ at (s, t), e.g. sample_result::st.
+  template <cv_order Order = cv_order::linear>
+  Spectrum radiance_at(const glm::vec2& st) const {
+    return grid_.template evaluate<Order>(st);
   }
 
   // Density of sample() in solid angle at a direction, and in cell k.
@@ -100,9 +107,10 @@ class directional_cache {
   // Draws ω with density pdf(ω) from u ∈ [0, 1)²: u.x picks the cell through the tree (its
   // remainder places s inside the cell), u.y places t.
   sample_result sample(const glm::vec2& u) const {
-    const auto pick = uses_uniform_pdf() ? tree_.sample_uniform(scalar(u.x)) : tree_.sample(scalar(u.x));
+    const auto pick =
+        uses_uniform_pdf() ? tree_.sample_uniform(scalar(u.x)) : tree_.sample(scalar(u.x));
     const glm::vec2 st = sample_cell_st(pick.leaf, shape(), {float(pick.remapped_u), u.y});
-    return {st_to_direction(st), cell_pdf(pick.leaf), pick.leaf};
+    return {st_to_direction(st), st, cell_pdf(pick.leaf), pick.leaf};
   }
 
   // Adds a record L in direction w (method.md §4); false (and counted) when rejected.
@@ -119,15 +127,25 @@ class directional_cache {
     assert(k < cells());
     if (!is_finite(L) || !is_finite(g)) return reject();
     const counter_type C = counters_[k];
-    const double weight = 1.0 / (double(C) + 1.0);
-    // Step 2-3: running averages c += (L - c)/(C+1), q += (r - q)/(C+1).
-    const double r = std::min(mean_abs_difference(L, g), double(max_pdf_coefficient));
-    const double q_old = double(tree_.leaf(k));
-    const auto q_new = scalar(q_old + (r - q_old) * weight);
-    Spectrum c = grid_.coefficient(k);
-    for (int ch = 0; ch < traits::channels; ++ch) {
-      const double old = double(traits::get(c, ch));
-      traits::set(c, ch, scalar(old + (double(traits::get(L, ch)) - old) * weight));
+    // Step 2-3: running averages c += (L - c)/(C+1), q += (r - q)/(C+1), in the storage
+    // precision; in double only when that overflowed (|L|, |c| near the largest float).
+    const scalar weight = scalar(1) / (scalar(C) + scalar(1));
+    const scalar q_old = tree_.leaf(k);
+    scalar r = scalar(0);
+    for (int ch = 0; ch < traits::channels; ++ch)
+      r += std::abs(traits::get(L, ch) - traits::get(g, ch));
+    r /= scalar(traits::channels);
+    const Spectrum c_old = grid_.coefficient(k);
+    Spectrum c = c_old + (L - c_old) * weight;
+    scalar q_new = q_old + (r - q_old) * weight;
+    if (!(r <= max_pdf_coefficient) || !is_finite(c)) {
+      const double w = 1.0 / (double(C) + 1.0);
+      const double rd = std::min(mean_abs_difference(L, g), double(max_pdf_coefficient));
+      q_new = scalar(double(q_old) + (rd - double(q_old)) * w);
+      for (int ch = 0; ch < traits::channels; ++ch) {
+        const double old = double(traits::get(c_old, ch));
+        traits::set(c, ch, scalar(old + (double(traits::get(L, ch)) - old) * w));
+      }
     }
     grid_.set(k, c);
     set_q(k, q_new);
@@ -172,7 +190,8 @@ class directional_cache {
 
   // Bytes of the allocations behind this cache (capacities, plus the object itself).
   std::size_t bytes() const {
-    return sizeof(*this) + grid_.bytes() + tree_.bytes() + counters_.capacity() * sizeof(counter_type);
+    return sizeof(*this) + grid_.bytes() + tree_.bytes() +
+           counters_.capacity() * sizeof(counter_type);
   }
 
  private:

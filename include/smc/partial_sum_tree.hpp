@@ -1,19 +1,25 @@
 // Tree of partial sums for sampling a discrete distribution in O(log N) (§4.2, [Vea97]).
 //
-// Layout (one flat array per level kind, no per-node objects):
-//   leaves  : the N values, padded with zeros to P·B entries, P = a power of two;
-//   sums    : a complete binary tree over P buckets of B consecutive leaves, heap-ordered
-//             from index 1 (root) with children 2n and 2n+1; sums[P + b] is bucket b's sum.
-// With B = 1 this is the paper's complete binary tree of 2N - 1 partial sums (the leaves are
-// then the lowest level). B > 1 replaces the lowest log2(B) levels by a short branch-free
-// scan of one cache-friendly bucket and stores (N/B) internal sums instead of N: the
-// default B = 4 costs 1.5 values per leaf instead of 2. A non-power-of-two N is padded with
-// zero leaves, which are never sampled.
+// The paper stores a complete binary tree of 2N - 1 partial sums and descends it one level
+// per random-number comparison. Sampling is latency-bound: every level waits for the load
+// and the comparison of the level above. This tree is the same idea, made wider and flat:
+//   leaves : the N values, in buckets of B (the last bucket padded with zeros);
+//   level 0: the bucket sums;
+//   level l ≥ 1: the nodes of level l-1 in groups of K, each group stored as the K inclusive
+//            prefix sums of its members' totals; a level-l node's total is the last prefix of
+//            its group. The top level is one group, whose last prefix is the total.
+// A descent step compares x with a group's K prefixes at once (no data-dependent branch,
+// vectorisable), so a draw costs ⌈log_K(N/B)⌉ steps plus one scan of B leaves instead of
+// log2 N steps. K = 2, B = 1 is the paper's binary tree (with its leaves stored twice).
+// Memory: N + (about 2N/B) values; the default K = 8, B = 4 uses about 1.6 values per leaf.
+// bench/bench_directional.cpp measures K and B (docs/performance.md).
 //
-// Every parent is recomputed from its children on each write (no accumulated drift).
-// Values must be finite and ≥ 0 (asserted); in release builds anything else is stored as 0.
-// Total 0: sample() and probability() fall back to the uniform distribution over the N leaves
-// (method.md §4 decision: sample uniformly whenever Σq = 0).
+// Every prefix is recomputed from the stored totals below it on each write (no accumulated
+// drift: the maintained total equals a from-scratch rebuild bit for bit). Values must be finite
+// and ≥ 0 (asserted); in release builds anything else is stored as 0. At total 0, sample() and
+// probability() fall back to the uniform distribution over the N leaves (method.md §4
+// decision: sample uniformly whenever Σq = 0). A zero leaf is never drawn while the total is
+// positive, even where rounding puts x on the edge of a zero subtree.
 #pragma once
 
 #include <cassert>
@@ -21,18 +27,19 @@
 #include <cstdint>
 #include <limits>
 #include <type_traits>
-#include <utility>
 #include <vector>
 
 namespace smc {
 
-template <typename T = float, std::uint32_t B = 4>
+template <typename T = float, std::uint32_t K = 8, std::uint32_t B = 4>
 class partial_sum_tree {
   static_assert(std::is_floating_point_v<T>, "partial_sum_tree holds floating-point values");
-  static_assert(B >= 1 && (B & (B - 1)) == 0, "bucket size must be a power of two");
+  static_assert(K >= 2 && K <= 64, "fanout must be in [2, 64]");
+  static_assert(B >= 1 && B <= 64, "bucket size must be in [1, 64]");
 
  public:
   using value_type = T;
+  static constexpr std::uint32_t fanout = K;
   static constexpr std::uint32_t bucket_size = B;
 
   // The leaf drawn by sample() and u remapped to [0, 1) inside it, for reuse.
@@ -48,10 +55,19 @@ class partial_sum_tree {
   void resize(std::uint32_t n) {
     assert(n >= 1);
     n_ = n < 1 ? 1 : n;
-    buckets_ = 1;
-    while (std::uint64_t(buckets_) * B < n_) buckets_ *= 2;
-    leaves_.assign(std::size_t(buckets_) * B, T(0));
-    sums_.assign(std::size_t(buckets_) * 2, T(0));
+    const std::uint32_t buckets = (n_ + B - 1) / B;
+    levels_ = 0;
+    std::uint32_t nodes = buckets;  // nodes at the current level
+    std::size_t size = round_up(nodes);
+    do {  // at least one prefix level, so total() is always a prefix
+      assert(levels_ + 2 < max_levels);
+      offset_[++levels_] = std::uint32_t(size);
+      nodes = (nodes + K - 1) / K;
+      size += std::size_t(nodes) * K;
+    } while (nodes > 1);
+    offset_[levels_ + 1] = std::uint32_t(size);
+    leaves_.assign(std::size_t(buckets) * B, T(0));
+    sums_.assign(size, T(0));
   }
 
   std::uint32_t size() const { return n_; }
@@ -59,47 +75,42 @@ class partial_sum_tree {
     assert(i < n_);
     return leaves_[i];
   }
-  const T* leaves() const { return leaves_.data(); }
 
   // Σ of all leaves, O(1).
-  T total() const { return sums_[1]; }
+  T total() const { return sums_[offset_[levels_] + K - 1]; }
 
-  // Sets leaf i in O(B + log N).
+  // Sets leaf i in O(B + K log_K N).
   void set(std::uint32_t i, T value) {
     assert(i < n_);
     assert(std::isfinite(value) && value >= T(0));
-    leaves_[i] = (value >= T(0) && value <= std::numeric_limits<T>::max()) ? value : T(0);
-    std::uint32_t node = buckets_ + i / B;
-    const T* bucket = &leaves_[std::size_t(i / B) * B];
-    T s = T(0);
-    for (std::uint32_t k = 0; k < B; ++k) s += bucket[k];
-    sums_[node] = s;
-    for (node >>= 1; node >= 1; node >>= 1) sums_[node] = sums_[2 * node] + sums_[2 * node + 1];
+    leaves_[i] = sanitize(value);
+    update_from_bucket(i / B);
   }
 
   void add(std::uint32_t i, T delta) { set(i, leaves_[i] + delta); }
 
-  // Replaces all leaves at once in O(N) (values.size() must equal size()).
+  // Replaces all leaves at once in O(N) (the range must hold size() values).
   template <typename Range>
   void assign(const Range& values) {
     std::uint32_t i = 0;
     for (const auto& v : values) {
       assert(i < n_);
-      leaves_[i++] = (v >= T(0) && v <= std::numeric_limits<T>::max()) ? T(v) : T(0);
+      leaves_[i++] = sanitize(T(v));
     }
     assert(i == n_);
     rebuild();
   }
 
-  // Recomputes every partial sum from the leaves.
+  // Recomputes every sum from the leaves, O(N).
   void rebuild() {
-    for (std::uint32_t b = 0; b < buckets_; ++b) {
-      T s = T(0);
-      for (std::uint32_t k = 0; k < B; ++k) s += leaves_[std::size_t(b) * B + k];
-      sums_[buckets_ + b] = s;
+    const std::uint32_t buckets = std::uint32_t(leaves_.size() / B);
+    for (std::uint32_t b = 0; b < buckets; ++b) sums_[b] = bucket_sum(b);
+    std::uint32_t nodes = buckets;
+    for (std::uint32_t l = 1; l <= levels_; ++l) {
+      const std::uint32_t groups = (nodes + K - 1) / K;
+      for (std::uint32_t g = 0; g < groups; ++g) rebuild_group(l, g, 0);
+      nodes = groups;
     }
-    for (std::uint32_t node = buckets_ - 1; node >= 1; --node)
-      sums_[node] = sums_[2 * node] + sums_[2 * node + 1];
   }
 
   // Probability of leaf i: value / total (1/N at total 0).
@@ -109,23 +120,24 @@ class partial_sum_tree {
     return tot > T(0) ? leaves_[i] / tot : T(1) / T(n_);
   }
 
-  // Draws leaf i with probability(i) from u ∈ [0, 1), in O(log N) without data-dependent
-  // branches: x = u·total, then descend, going right (and subtracting the left sum) when
-  // x ≥ left. A subtree of sum 0 is never entered, even when rounding puts x on its edge.
+  // Draws leaf i with probability(i) from u ∈ [0, 1): x = u·total; in each group take the
+  // first member whose inclusive prefix exceeds x and subtract the prefix before it.
   sample_result sample(T u) const {
     assert(u >= T(0) && u < T(1));
     const T tot = total();
     if (!(tot > T(0))) return sample_uniform(u);
     T x = u * tot;
-    std::uint32_t node = 1;
-    while (node < buckets_) {
-      const T left = sums_[2 * node], right = sums_[2 * node + 1];
-      const bool go_right = (x >= left) & (right > T(0));
-      x -= go_right ? left : T(0);
-      node = 2 * node + std::uint32_t(go_right);
+    std::uint32_t node = 0;
+    for (std::uint32_t l = levels_; l >= 1; --l) {
+      const T* prefix = &sums_[offset_[l] + std::size_t(node) * K];
+      std::uint32_t c = 0;
+      for (std::uint32_t k = 0; k < K; ++k) c += std::uint32_t(prefix[k] <= x);
+      if (c >= K) c = last_positive_member(prefix);  // x rounded onto the group's total
+      x -= c > 0 ? prefix[c - 1] : T(0);
+      node = node * K + c;
     }
-    // Inside the bucket: the last positive leaf whose prefix is ≤ x.
-    const std::uint32_t first = (node - buckets_) * B;
+    // Inside bucket `node`: the last positive leaf whose prefix is ≤ x.
+    const std::uint32_t first = node * B;
     const T* bucket = &leaves_[first];
     std::uint32_t chosen = 0;
     T base = T(0), prefix = T(0);
@@ -135,9 +147,8 @@ class partial_sum_tree {
       base = take ? prefix : base;
       prefix += bucket[k];
     }
-    const T value = bucket[chosen];
-    assert(first + chosen < n_);
-    return {first + chosen, clamp_unit((x - base) / value)};
+    assert(first + chosen < n_ && bucket[chosen] > T(0));
+    return {first + chosen, clamp_unit((x - base) / bucket[chosen])};
   }
 
   // Draws leaf i with probability 1/N whatever the values (the total-0 fallback).
@@ -152,14 +163,54 @@ class partial_sum_tree {
   std::size_t bytes() const { return (leaves_.capacity() + sums_.capacity()) * sizeof(T); }
 
  private:
-  static constexpr T one_below_one() { return T(1) - std::numeric_limits<T>::epsilon() / T(2); }
+  static constexpr std::uint32_t max_levels = 34;
 
+  static constexpr T one_below_one() { return T(1) - std::numeric_limits<T>::epsilon() / T(2); }
   static T clamp_unit(T r) { return r > T(0) ? (r < one_below_one() ? r : one_below_one()) : T(0); }
+  static T sanitize(T v) { return (v >= T(0) && v <= std::numeric_limits<T>::max()) ? v : T(0); }
+  static std::size_t round_up(std::uint32_t n) { return std::size_t((n + K - 1) / K) * K; }
+
+  T bucket_sum(std::uint32_t b) const {
+    T s = T(0);
+    for (std::uint32_t k = 0; k < B; ++k) s += leaves_[std::size_t(b) * B + k];
+    return s;
+  }
+  // Nodes at level l (level 0: the buckets; level l ≥ 1: one per group).
+  std::uint32_t nodes_at(std::uint32_t l) const {
+    return l == 0 ? std::uint32_t(leaves_.size() / B) : (offset_[l + 1] - offset_[l]) / K;
+  }
+  // Recomputes the prefixes of group g at level l from member `from` on, from the totals of
+  // its members at level l - 1 (a bucket sum, or the last prefix of a group).
+  void rebuild_group(std::uint32_t l, std::uint32_t g, std::uint32_t from) {
+    T* prefix = &sums_[offset_[l] + std::size_t(g) * K];
+    const std::size_t stride = l == 1 ? 1 : K;
+    const T* totals = l == 1 ? &sums_[0] : &sums_[offset_[l - 1] + K - 1];
+    const std::uint32_t members = nodes_at(l - 1) - g * K;
+    const std::uint32_t valid = members < K ? members : K;
+    T run = from > 0 ? prefix[from - 1] : T(0);
+    std::uint32_t k = from;
+    for (; k < valid; ++k) prefix[k] = run += totals[(std::size_t(g) * K + k) * stride];
+    for (; k < K; ++k) prefix[k] = run;
+  }
+  void update_from_bucket(std::uint32_t b) {
+    sums_[b] = bucket_sum(b);
+    std::uint32_t child = b;
+    for (std::uint32_t l = 1; l <= levels_; ++l) {
+      rebuild_group(l, child / K, child % K);
+      child /= K;
+    }
+  }
+  static std::uint32_t last_positive_member(const T* prefix) {
+    std::uint32_t c = K - 1;
+    while (c > 0 && !(prefix[c] > prefix[c - 1])) --c;
+    return c;
+  }
 
   std::uint32_t n_ = 1;
-  std::uint32_t buckets_ = 1;  // P, a power of two
-  std::vector<T> leaves_;      // P·B
-  std::vector<T> sums_;        // 2P; [0] unused, [1] root, [P, 2P) bucket sums
+  std::uint32_t levels_ = 1;
+  std::uint32_t offset_[max_levels] = {};  // start of prefix level l in sums_; [levels+1] = end
+  std::vector<T> leaves_;                  // ⌈N/B⌉·B values
+  std::vector<T> sums_;                    // bucket sums (padded to K), then the prefix levels
 };
 
 }  // namespace smc
