@@ -9,6 +9,7 @@ option(SMC_BUILD_EXAMPLES "Build the examples" ${PROJECT_IS_TOP_LEVEL})
 option(SMC_BUILD_BENCHMARKS "Build the benchmarks" ${PROJECT_IS_TOP_LEVEL})
 option(SMC_INSTALL "Generate the install rules" ${PROJECT_IS_TOP_LEVEL})
 
+include(GNUInstallDirs)
 find_package(glm CONFIG REQUIRED)
 
 # ---- the library: header-only, C++17, GLM only --------------------------------------------
@@ -42,7 +43,6 @@ endif()
 
 # ---- install + package config (find_package(smc CONFIG)) ----------------------------------
 if(SMC_INSTALL)
-  include(GNUInstallDirs)
   include(CMakePackageConfigHelpers)
   install(DIRECTORY include/smc DESTINATION ${CMAKE_INSTALL_INCLUDEDIR})
   install(TARGETS smc EXPORT smcTargets)

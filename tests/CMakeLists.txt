@@ -12,6 +12,10 @@ set(SMC_TESTS
   test_partial_sum_tree
   test_bspline_grid
   test_directional_cache
+  test_octree
+  test_phase
+  test_radiance_cache
+  test_estimator
 )
 foreach(name IN LISTS SMC_TESTS)
   add_executable(${name} ${name}.cpp)

@@ -18,9 +18,9 @@
 // cache never holds NaN or Inf. r is capped at max_pdf_coefficient so partial sums stay finite.
 //
 // The PDF (is1): p(ω) = q_k / Σq · (W·H / 4π) in cell k, sampled by descending the tree.
-// Decision (generalising the paper's "uniform while the PDF is not relevant", §4.3): while
-// any q_k is 0 (so also at Σq = 0) the cache samples and reports the uniform density 1/4π,
-// which keeps p > 0 wherever f - g may be non-zero. The count of zero cells is kept in O(1).
+// The cache samples and reports the uniform density 1/4π while any q_k is 0 (so also at
+// Σq = 0), which keeps p > 0 wherever f - g may be non-zero (the count of zero cells is kept
+// in O(1)), and while force_uniform_pdf(true) is set (radiance_cache: the unrefined root).
 #pragma once
 
 #include "smc/bspline_grid.hpp"
@@ -80,8 +80,15 @@ class directional_cache {
   double mean_counter() const { return double(counter_sum_) / double(cells()); }
   // Records refused for a non-finite radiance or direction.
   std::uint64_t rejected_records() const { return rejected_; }
-  // True while some q_k is 0: sampling is then uniform.
-  bool uses_uniform_pdf() const { return zero_q_cells_ != 0; }
+  // True while sampling is uniform: some q_k is 0, or uniform sampling is forced.
+  bool uses_uniform_pdf() const { return force_uniform_ || zero_q_cells_ != 0; }
+  // True when every q_k > 0.
+  bool pdf_coefficients_positive() const { return zero_q_cells_ == 0; }
+  // Forces uniform sampling whatever q holds (the octree's unrefined root, §4.3: "the PDF is
+  // not relevant at this stage"; a PDF learned from a handful of records would give huge
+  // weights). Copies keep the flag; radiance_cache clears it on the copies of a split.
+  void force_uniform_pdf(bool force) { force_uniform_ = force; }
+  bool forced_uniform_pdf() const { return force_uniform_; }
 
   // G: the integral of g̃/4π over the sphere, i.e. the mean coefficient (§4.1).
   Spectrum mean() const { return grid_.mean(); }
@@ -188,10 +195,15 @@ class directional_cache {
     }
   }
 
-  // Bytes of the allocations behind this cache (capacities, plus the object itself).
-  std::size_t bytes() const {
-    return sizeof(*this) + grid_.bytes() + tree_.bytes() +
-           counters_.capacity() * sizeof(counter_type);
+  // Bytes of the allocations behind this cache (capacities), with and without the object.
+  std::size_t heap_bytes() const {
+    return grid_.bytes() + tree_.bytes() + counters_.capacity() * sizeof(counter_type);
+  }
+  std::size_t bytes() const { return sizeof(*this) + heap_bytes(); }
+  // heap_bytes() of a freshly allocated cache of that shape.
+  static std::size_t heap_bytes_for(grid_shape shape) {
+    const std::size_t n = shape.cells();
+    return n * (sizeof(Spectrum) + sizeof(counter_type)) + pdf_tree::bytes_for(shape.cells());
   }
 
  private:
@@ -216,6 +228,7 @@ class directional_cache {
   std::uint64_t counter_sum_ = 0;
   std::uint64_t rejected_ = 0;
   std::uint32_t zero_q_cells_ = 0;
+  bool force_uniform_ = false;
 };
 
 }  // namespace smc

@@ -55,19 +55,16 @@ class partial_sum_tree {
   void resize(std::uint32_t n) {
     assert(n >= 1);
     n_ = n < 1 ? 1 : n;
-    const std::uint32_t buckets = (n_ + B - 1) / B;
-    levels_ = 0;
-    std::uint32_t nodes = buckets;  // nodes at the current level
-    std::size_t size = round_up(nodes);
-    do {  // at least one prefix level, so total() is always a prefix
-      assert(levels_ + 2 < max_levels);
-      offset_[++levels_] = std::uint32_t(size);
-      nodes = (nodes + K - 1) / K;
-      size += std::size_t(nodes) * K;
-    } while (nodes > 1);
-    offset_[levels_ + 1] = std::uint32_t(size);
-    leaves_.assign(std::size_t(buckets) * B, T(0));
+    const std::size_t size = layout(n_, offset_, &levels_);
+    leaves_.assign(std::size_t((n_ + B - 1) / B) * B, T(0));
     sums_.assign(size, T(0));
+  }
+
+  // bytes() of a freshly allocated tree of n leaves.
+  static std::size_t bytes_for(std::uint32_t n) {
+    std::uint32_t offsets[max_levels], levels = 0;
+    const std::size_t sums = layout(n < 1 ? 1 : n, offsets, &levels);
+    return (std::size_t((n + B - 1) / B) * B + sums) * sizeof(T);
   }
 
   std::uint32_t size() const { return n_; }
@@ -163,7 +160,26 @@ class partial_sum_tree {
   std::size_t bytes() const { return (leaves_.capacity() + sums_.capacity()) * sizeof(T); }
 
  private:
-  static constexpr std::uint32_t max_levels = 34;
+  // Prefix levels for up to 2^32 leaves: ⌈32 / log2 K⌉, plus the bucket level and an end mark.
+  static constexpr std::uint32_t log2_floor(std::uint32_t k) {
+    return k < 2 ? 0 : 1 + log2_floor(k / 2);
+  }
+  static constexpr std::uint32_t max_levels = (32 + log2_floor(K) - 1) / log2_floor(K) + 3;
+
+  // Offsets of the prefix levels for n leaves; returns the size of the sums array.
+  static std::size_t layout(std::uint32_t n, std::uint32_t* offset, std::uint32_t* levels) {
+    std::uint32_t nodes = (n + B - 1) / B;  // nodes at the current level
+    std::size_t size = round_up(nodes);
+    *levels = 0;
+    do {  // at least one prefix level, so total() is always a prefix
+      assert(*levels + 2 < max_levels);
+      offset[++*levels] = std::uint32_t(size);
+      nodes = (nodes + K - 1) / K;
+      size += std::size_t(nodes) * K;
+    } while (nodes > 1);
+    offset[*levels + 1] = std::uint32_t(size);
+    return size;
+  }
 
   static constexpr T one_below_one() { return T(1) - std::numeric_limits<T>::epsilon() / T(2); }
   static T clamp_unit(T r) { return r > T(0) ? (r < one_below_one() ? r : one_below_one()) : T(0); }

@@ -1,0 +1,206 @@
+// A spatial octree over an axis-aligned box, generic over its leaves' payload (§4.3).
+//
+// Nodes live in one flat array with 32-bit indices; the 8 children of a node are consecutive,
+// so a node stores only its first child (0 = leaf: the root, node 0, is nobody's child).
+// Child octant bits: 1 = +x half, 2 = +y half, 4 = +z half. Leaves own one payload each, in a
+// second flat array; the octree knows nothing of what a payload is.
+//
+// Points: locate(x) descends in O(depth). A point on a splitting plane belongs to the upper
+// half (x ≥ centre). A point outside the bounds, or with a NaN coordinate, is clamped to the
+// nearest point of the box (NaN → the box's minimum corner) and then located; such points
+// are counted (outside_points(), relaxed atomic: locate() stays const and thread-safe).
+#pragma once
+
+#include <glm/common.hpp>
+#include <glm/vec3.hpp>
+
+#include <atomic>
+#include <cassert>
+#include <cmath>
+#include <cstdint>
+#include <stdexcept>
+#include <utility>
+#include <vector>
+
+namespace smc {
+
+struct aabb {
+  glm::vec3 lower{0.0f};
+  glm::vec3 upper{0.0f};
+
+  glm::vec3 extent() const { return upper - lower; }
+  glm::vec3 centre() const { return 0.5f * (lower + upper); }
+  // Finite, with lower < upper on every axis.
+  bool valid() const {
+    for (int a = 0; a < 3; ++a)
+      if (!(std::isfinite(lower[a]) && std::isfinite(upper[a]) && lower[a] < upper[a]))
+        return false;
+    return true;
+  }
+  bool contains(const glm::vec3& p) const {
+    return p.x >= lower.x && p.x <= upper.x && p.y >= lower.y && p.y <= upper.y && p.z >= lower.z &&
+           p.z <= upper.z;
+  }
+  // The nearest point of the box (NaN coordinates → the lower corner's).
+  glm::vec3 clamp(const glm::vec3& p) const {
+    glm::vec3 q;
+    for (int a = 0; a < 3; ++a)
+      q[a] = p[a] >= lower[a] ? (p[a] <= upper[a] ? p[a] : upper[a]) : lower[a];
+    return q;
+  }
+  // The octant-th eighth of the box.
+  aabb octant(std::uint32_t o) const {
+    const glm::vec3 c = centre();
+    aabb b;
+    for (int a = 0; a < 3; ++a) {
+      const bool hi = (o >> a) & 1u;
+      b.lower[a] = hi ? c[a] : lower[a];
+      b.upper[a] = hi ? upper[a] : c[a];
+    }
+    return b;
+  }
+};
+
+template <typename Payload>
+class octree {
+ public:
+  using index = std::uint32_t;
+  static constexpr index root = 0;
+
+  struct node {
+    index first_child = 0;  // 0: a leaf
+    index payload = 0;      // leaves: index into the payload array
+    index parent = 0;       // the root's parent is itself
+    std::uint32_t depth = 0;
+  };
+
+  struct location {
+    index leaf;
+    bool clamped;  // the point was outside the bounds (or NaN) and was clamped
+  };
+
+  octree(const aabb& bounds, Payload root_payload) : bounds_(bounds) {
+    if (!bounds.valid())
+      throw std::invalid_argument(
+          "smc::octree: bounds must be finite with lower < upper on every axis");
+    nodes_.push_back(node{});
+    payloads_.push_back(std::move(root_payload));
+  }
+  octree(const octree& o)
+      : bounds_(o.bounds_),
+        nodes_(o.nodes_),
+        payloads_(o.payloads_),
+        max_depth_(o.max_depth_),
+        outside_(o.outside_.load(std::memory_order_relaxed)) {}
+  octree& operator=(const octree& o) {
+    if (this != &o) {
+      bounds_ = o.bounds_;
+      nodes_ = o.nodes_;
+      payloads_ = o.payloads_;
+      max_depth_ = o.max_depth_;
+      outside_.store(o.outside_.load(std::memory_order_relaxed), std::memory_order_relaxed);
+    }
+    return *this;
+  }
+
+  const aabb& bounds() const { return bounds_; }
+  bool is_leaf(index n) const { return nodes_[n].first_child == 0; }
+  const node& at(index n) const { return nodes_[n]; }
+  std::uint32_t depth(index n) const { return nodes_[n].depth; }
+  std::uint32_t max_depth() const { return max_depth_; }
+  std::size_t node_count() const { return nodes_.size(); }
+  std::size_t leaf_count() const { return payloads_.size(); }
+  std::uint64_t outside_points() const { return outside_.load(std::memory_order_relaxed); }
+
+  Payload& payload(index leaf) {
+    assert(is_leaf(leaf));
+    return payloads_[nodes_[leaf].payload];
+  }
+  const Payload& payload(index leaf) const {
+    assert(is_leaf(leaf));
+    return payloads_[nodes_[leaf].payload];
+  }
+
+  // The leaf containing x, in O(depth).
+  location locate(const glm::vec3& x) const {
+    glm::vec3 p = x;
+    const bool outside = !bounds_.contains(x);
+    if (outside) {
+      p = bounds_.clamp(x);
+      outside_.fetch_add(1, std::memory_order_relaxed);
+    }
+    glm::vec3 c = bounds_.centre(), half = 0.5f * bounds_.extent();
+    index n = root;
+    while (nodes_[n].first_child != 0) {
+      half *= 0.5f;
+      const std::uint32_t o = std::uint32_t(p.x >= c.x) | (std::uint32_t(p.y >= c.y) << 1) |
+                              (std::uint32_t(p.z >= c.z) << 2);
+      c += glm::vec3(o & 1u ? half.x : -half.x, o & 2u ? half.y : -half.y,
+                     o & 4u ? half.z : -half.z);
+      n = nodes_[n].first_child + o;
+    }
+    return {n, outside};
+  }
+
+  // The box of node n, in O(depth).
+  aabb box_of(index n) const {
+    std::uint32_t octants[64];
+    std::uint32_t count = 0;
+    for (index m = n; m != root && count < 64; m = nodes_[m].parent)
+      octants[count++] = m - nodes_[nodes_[m].parent].first_child;
+    aabb b = bounds_;
+    while (count > 0) b = b.octant(octants[--count]);
+    return b;
+  }
+
+  // Splits a leaf into 8 children whose payloads are make_child(parent_payload, octant).
+  // The parent's payload is destroyed afterwards. Returns the first child's index.
+  template <typename MakeChild>
+  index split(index leaf, MakeChild&& make_child) {
+    assert(is_leaf(leaf));
+    const index first = index(nodes_.size());
+    const index slot = nodes_[leaf].payload;
+    const std::uint32_t d = nodes_[leaf].depth + 1;
+    // children first (make_child reads the parent payload), then the parent's slot is reused
+    std::vector<Payload> children;
+    children.reserve(8);
+    for (std::uint32_t o = 0; o < 8; ++o) children.push_back(make_child(payloads_[slot], o));
+    payloads_[slot] = std::move(children[0]);
+    nodes_.push_back(node{0, slot, leaf, d});
+    for (std::uint32_t o = 1; o < 8; ++o) {
+      nodes_.push_back(node{0, index(payloads_.size()), leaf, d});
+      payloads_.push_back(std::move(children[o]));
+    }
+    nodes_[leaf].first_child = first;
+    max_depth_ = d > max_depth_ ? d : max_depth_;
+    return first;
+  }
+
+  // Capacity reservations, so a caller can bound the growth of the two arrays.
+  void reserve(std::size_t nodes, std::size_t leaves) {
+    nodes_.reserve(nodes);
+    payloads_.reserve(leaves);
+  }
+  std::size_t node_capacity() const { return nodes_.capacity(); }
+  std::size_t payload_capacity() const { return payloads_.capacity(); }
+  // Bytes of the two flat arrays themselves (not what the payloads own).
+  std::size_t bytes() const {
+    return nodes_.capacity() * sizeof(node) + payloads_.capacity() * sizeof(Payload);
+  }
+
+  // Visits every leaf: f(leaf index, payload).
+  template <typename F>
+  void for_each_leaf(F&& f) const {
+    for (index n = 0; n < index(nodes_.size()); ++n)
+      if (is_leaf(n)) f(n, payloads_[nodes_[n].payload]);
+  }
+
+ private:
+  aabb bounds_;
+  std::vector<node> nodes_;
+  std::vector<Payload> payloads_;
+  std::uint32_t max_depth_ = 0;
+  mutable std::atomic<std::uint64_t> outside_{0};
+};
+
+}  // namespace smc

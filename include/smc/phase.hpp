@@ -1,0 +1,94 @@
+// Phase functions (§3.2, eq. 5) in the conventions of method.md §3: Φ(ω_o, ω_i) with ω_o
+// pointing back toward the previous vertex (toward the camera) and ω_i the trace direction.
+// Both are normalised over ω_i. Each has eval, sample(ω_o, u) → (ω_i, pdf) and pdf, with
+// pdf == eval (perfect importance sampling). Any type with these three members can be passed
+// to the estimators.
+#pragma once
+
+#include "smc/direction.hpp"
+
+#include <glm/geometric.hpp>
+#include <glm/vec2.hpp>
+#include <glm/vec3.hpp>
+
+#include <cmath>
+
+namespace smc {
+
+struct phase_sample {
+  glm::vec3 direction;  // ω_i, unit
+  float pdf;            // solid-angle density, = Φ(ω_o, ω_i)
+};
+
+// An orthonormal basis around a unit z (Duff et al. 2017, "Building an orthonormal basis,
+// revisited"): branch-free apart from the sign, no NaN anywhere on the sphere.
+inline void orthonormal_basis(const glm::vec3& z, glm::vec3& x, glm::vec3& y) {
+  const float sign = std::copysign(1.0f, z.z);
+  const float a = -1.0f / (sign + z.z);
+  const float b = z.x * z.y * a;
+  x = {1.0f + sign * z.x * z.x * a, sign * b, -sign * z.x};
+  y = {b, sign + z.y * z.y * a, -z.y};
+}
+
+// Uniform on the sphere from u ∈ [0, 1)², density 1/4π.
+inline glm::vec3 sample_uniform_sphere(const glm::vec2& u) {
+  return st_to_direction(u);  // (s, t) is an equal-area map: uniform (s, t) is uniform ω
+}
+inline float uniform_sphere_pdf() { return inv_four_pi; }
+
+struct isotropic_phase {
+  float eval(const glm::vec3&, const glm::vec3&) const { return inv_four_pi; }
+  float pdf(const glm::vec3&, const glm::vec3&) const { return inv_four_pi; }
+  phase_sample sample(const glm::vec3&, const glm::vec2& u) const {
+    return {sample_uniform_sphere(u), inv_four_pi};
+  }
+};
+
+// Henyey-Greenstein: Φ = (1 - g²) / (4π (1 + g² + 2g cos θ)^{3/2}) with cos θ = ω_o·ω_i, so
+// g > 0 scatters forward (ω_i ≈ -ω_o, the incoming ray's travel direction). E[-ω_o·ω_i] = g.
+// g is clamped to [-0.999, 0.999] (as pbrt-v4 clamps to ±0.99): at |g| → 1 the density
+// becomes a delta and float arithmetic loses it; below that bound no NaN or Inf arises.
+class henyey_greenstein {
+ public:
+  static constexpr float max_g = 0.999f;
+
+  explicit henyey_greenstein(float g) : g_(g > max_g ? max_g : (g < -max_g ? -max_g : g)) {
+    if (!(g == g)) g_ = 0.0f;  // NaN: isotropic
+  }
+  float g() const { return g_; }
+
+  // Density as a function of cos θ = ω_o·ω_i.
+  float eval_cos(float cos_theta) const {
+    const float denom = 1.0f + g_ * g_ + 2.0f * g_ * cos_theta;
+    const float d = denom > 1e-12f ? denom : 1e-12f;
+    return inv_four_pi * (1.0f - g_ * g_) / (d * std::sqrt(d));
+  }
+  float eval(const glm::vec3& wo, const glm::vec3& wi) const { return eval_cos(glm::dot(wo, wi)); }
+  float pdf(const glm::vec3& wo, const glm::vec3& wi) const { return eval(wo, wi); }
+
+  // Inverts the CDF of cos θ; u.y sets the azimuth around ω_o.
+  phase_sample sample(const glm::vec3& wo, const glm::vec2& u) const {
+    float cos_theta;
+    if (std::abs(g_) < 1e-3f) {
+      cos_theta = 1.0f - 2.0f * u.x;
+    } else {
+      const float sq = (1.0f - g_ * g_) / (1.0f + g_ - 2.0f * g_ * u.x);
+      cos_theta = -(1.0f + g_ * g_ - sq * sq) / (2.0f * g_);
+    }
+    cos_theta = cos_theta < -1.0f ? -1.0f : (cos_theta > 1.0f ? 1.0f : cos_theta);
+    const float sin2 = 1.0f - cos_theta * cos_theta;
+    const float sin_theta = std::sqrt(sin2 > 0.0f ? sin2 : 0.0f);
+    const float phi = two_pi * u.y;
+    glm::vec3 x, y;
+    orthonormal_basis(wo, x, y);
+    const glm::vec3 wi = glm::normalize(sin_theta * std::cos(phi) * x +
+                                        sin_theta * std::sin(phi) * y + cos_theta * wo);
+    // the density at the returned (rounded) direction, so that pdf == eval exactly there
+    return {wi, eval(wo, wi)};
+  }
+
+ private:
+  float g_;
+};
+
+}  // namespace smc

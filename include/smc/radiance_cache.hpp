@@ -1,0 +1,214 @@
+// The 5D radiance cache: a spatial octree whose leaves hold directional caches, refining
+// itself as records arrive (§4.3-§4.4; method.md §5).
+//
+// It starts as one node over the medium's bounds with a 2 × 1 cache. A leaf refines when its
+// mean record counter reaches the threshold T (the method's one parameter):
+//   1. its directional resolution doubles (each cell copied into four sub-cells);
+//   2. the node splits into 8 children, each getting a copy of that cache;
+//   3. every counter of the copies is divided by 32 (= 2^5, the split's dimensionality),
+//      rounding down but never below 1 (inheritance).
+// The root may not refine until both of its cells have q > 0; by induction every PDF below
+// it is then strictly positive everywhere. Until its first refinement the root samples
+// uniformly (§4.3): its PDF would rest on a handful of records. A refinement is refused, and
+// counted, when the leaf is at max_depth or when the split would take the allocations past
+// memory_budget.
+//
+// Thread safety: const queries (leaf_at, leaf, ...) may run concurrently with each other;
+// record() and refinement must not run concurrently with anything (immediate learning is
+// single-threaded; see recorder.hpp).
+#pragma once
+
+#include "smc/directional_cache.hpp"
+#include "smc/octree.hpp"
+
+#include <cmath>
+#include <cstdint>
+#include <limits>
+#include <sstream>
+#include <stdexcept>
+#include <string>
+
+namespace smc {
+
+struct radiance_cache_config {
+  aabb bounds{glm::vec3(-1.0f), glm::vec3(1.0f)};
+  // Refinement criterion T on a leaf's mean record counter (§4.4). The paper used 256 and
+  // 512; lower adapts faster but risks refining under-populated caches (still unbiased).
+  double threshold = 256.0;
+  // Octree depth bound; a leaf at depth d holds 2·4^d cells, so depth 8 allows 131072.
+  std::uint32_t max_depth = 8;
+  // Bound on the bytes of all allocations behind the cache (stats().bytes).
+  std::size_t memory_budget = std::size_t(1) << 30;
+
+  // Throws std::invalid_argument with a message naming the bad field.
+  void validate() const {
+    std::ostringstream err;
+    if (!bounds.valid()) err << "bounds must be finite with lower < upper on every axis; ";
+    if (!(threshold >= 1.0) || !std::isfinite(threshold))
+      err << "threshold must be finite and >= 1 (got " << threshold << "); ";
+    if (max_depth > 12)
+      err << "max_depth must be <= 12 (2·4^12 = 33M cells per leaf; got " << max_depth << "); ";
+    if (memory_budget == 0) err << "memory_budget must be > 0; ";
+    const std::string msg = err.str();
+    if (!msg.empty()) throw std::invalid_argument("smc::radiance_cache_config: " + msg);
+  }
+};
+
+// The paper's Table 1 columns, plus the counters of refused and rejected work.
+struct radiance_cache_stats {
+  std::uint32_t depth = 0;             // deepest leaf
+  std::size_t nodes = 0;               // octree nodes
+  std::size_t leaves = 0;              // directional caches
+  std::uint64_t cells = 0;             // Σ cells over all leaves
+  std::size_t bytes = 0;               // all allocations, from their real sizes
+  std::uint64_t records = 0;           // accepted records
+  std::uint64_t splits = 0;            // refinements carried out
+  std::uint64_t refused_depth = 0;     // refinements refused by max_depth
+  std::uint64_t refused_budget = 0;    // refinements refused by memory_budget
+  std::uint64_t rejected_records = 0;  // non-finite radiance, bad direction or position
+  std::uint64_t outside_points = 0;    // positions clamped into the bounds (queries and records)
+};
+
+template <typename Spectrum = glm::vec3>
+class radiance_cache {
+ public:
+  using spectrum = Spectrum;
+  using leaf_cache = directional_cache<Spectrum>;
+  using tree_type = octree<leaf_cache>;
+  using index = typename tree_type::index;
+
+  explicit radiance_cache(const radiance_cache_config& config)
+      : config_((config.validate(), config)), tree_(config.bounds, root_cache()) {
+    if (bytes() > config_.memory_budget)
+      throw std::invalid_argument(
+          "smc::radiance_cache_config: memory_budget is below the empty cache's size");
+  }
+
+  const radiance_cache_config& config() const { return config_; }
+  const tree_type& tree() const { return tree_; }
+
+  // The leaf containing x (clamped into the bounds if outside; counted).
+  index leaf_at(const glm::vec3& x) const { return tree_.locate(x).leaf; }
+  const leaf_cache& leaf(index n) const { return tree_.payload(n); }
+  bool is_leaf(index n) const { return tree_.is_leaf(n); }
+
+  // Adds the record (x, ω, L) to the leaf at x (method.md §4), then refines that leaf if its
+  // criterion is met. Returns false if rejected (non-finite L, bad direction, NaN position).
+  template <cv_order Order>
+  bool record(const glm::vec3& x, const glm::vec3& w, const Spectrum& L) {
+    if (!finite_position(x)) return reject();
+    const index n = tree_.locate(x).leaf;
+    if (!tree_.payload(n).template record<Order>(w, L)) return reject();
+    accepted(n);
+    return true;
+  }
+
+  // As record(), reusing an estimator's query: if node `n` is still a leaf with the shape
+  // `shape` it had then, the record goes to `cell` with the control-variate value g already
+  // evaluated; otherwise (the tree refined meanwhile) it falls back to record().
+  template <cv_order Order>
+  bool record_hinted(index n, grid_shape shape, std::uint32_t cell, const glm::vec3& x,
+                     const glm::vec3& w, const Spectrum& L, const Spectrum& g) {
+    if (n < tree_.node_count() && tree_.is_leaf(n) && tree_.payload(n).shape() == shape) {
+      if (!tree_.payload(n).record_in_cell(cell, L, g)) return reject();
+      accepted(n);
+      return true;
+    }
+    return record<Order>(x, w, L);
+  }
+
+  // Counts a record refused before it reached the cache (e.g. a non-finite L in finish()).
+  void count_rejected() { ++rejected_; }
+
+  radiance_cache_stats stats() const {
+    radiance_cache_stats s;
+    s.depth = tree_.max_depth();
+    s.nodes = tree_.node_count();
+    s.leaves = tree_.leaf_count();
+    tree_.for_each_leaf([&](index, const leaf_cache& c) { s.cells += c.cells(); });
+    s.bytes = bytes();
+    s.records = records_;
+    s.splits = splits_;
+    s.refused_depth = refused_depth_;
+    s.refused_budget = refused_budget_;
+    s.rejected_records = rejected_;
+    s.outside_points = tree_.outside_points();
+    return s;
+  }
+
+  // Bytes of every allocation: the octree's two arrays and each leaf's cells.
+  std::size_t bytes() const {
+    std::size_t b = sizeof(*this) + tree_.bytes();
+    tree_.for_each_leaf([&](index, const leaf_cache& c) { b += c.heap_bytes(); });
+    return b;
+  }
+
+ private:
+  // §4.3: the root starts with 2 zero cells and samples uniformly until it refines.
+  static leaf_cache root_cache() {
+    leaf_cache c({2, 1});
+    c.force_uniform_pdf(true);
+    return c;
+  }
+  static bool finite_position(const glm::vec3& x) {
+    return std::isfinite(x.x) && std::isfinite(x.y) && std::isfinite(x.z);
+  }
+  bool reject() {
+    ++rejected_;
+    return false;
+  }
+  void accepted(index n) {
+    ++records_;
+    maybe_refine(n);
+  }
+
+  // §4.3-4.4: refine leaf n if its mean counter reached T (and the root's PDF is positive).
+  void maybe_refine(index n) {
+    const leaf_cache& c = tree_.payload(n);
+    if (c.mean_counter() < config_.threshold) return;
+    // The root is blocked until both of its cells have q > 0 (then every PDF below is > 0).
+    if (n == tree_type::root && !c.pdf_coefficients_positive()) return;
+    if (tree_.depth(n) >= config_.max_depth) {
+      ++refused_depth_;
+      return;
+    }
+    // Predicted allocations after the split: 8 refined copies replace this cache, 8 nodes
+    // and 7 payload slots are added (growing the arrays by our own policy, so it is exact).
+    const grid_shape fine{2 * c.shape().width, 2 * c.shape().height};
+    const std::size_t cache_bytes = leaf_cache::heap_bytes_for(fine);
+    const std::size_t nodes_needed = tree_.node_count() + 8, leaves_needed = tree_.leaf_count() + 7;
+    const std::size_t node_cap = grown(tree_.node_capacity(), nodes_needed);
+    const std::size_t leaf_cap = grown(tree_.payload_capacity(), leaves_needed);
+    const std::size_t arrays_now = tree_.bytes();
+    const std::size_t arrays_after =
+        node_cap * sizeof(typename tree_type::node) + leaf_cap * sizeof(leaf_cache);
+    const std::size_t after =
+        bytes() - c.heap_bytes() + 8 * cache_bytes + (arrays_after - arrays_now);
+    // The refined parent exists next to its 8 copies for a moment: count that peak too.
+    const std::size_t peak = after + cache_bytes + 8 * sizeof(leaf_cache);
+    if (peak > config_.memory_budget) {
+      ++refused_budget_;
+      return;
+    }
+    tree_.reserve(node_cap, leaf_cap);  // may move the payloads: look the leaf up again
+    leaf_cache& refined = tree_.payload(n);
+    refined.refine();
+    refined.divide_counters(32);
+    refined.force_uniform_pdf(false);  // the copies' PDFs inherit ≥ T records: use them
+    tree_.split(n, [](const leaf_cache& parent, std::uint32_t) { return parent; });
+    ++splits_;
+  }
+
+  // Capacity after growing to hold `needed`: ×1.5, at least `needed`.
+  static std::size_t grown(std::size_t capacity, std::size_t needed) {
+    if (needed <= capacity) return capacity;
+    const std::size_t g = capacity + capacity / 2;
+    return g > needed ? g : needed;
+  }
+
+  radiance_cache_config config_;
+  tree_type tree_;
+  std::uint64_t records_ = 0, splits_ = 0, refused_depth_ = 0, refused_budget_ = 0, rejected_ = 0;
+};
+
+}  // namespace smc

@@ -1,0 +1,304 @@
+// The SMC estimators: unbiased for every strategy and phase function while the cache learns,
+// variance reduction, negative deeper estimates, bad input, and no allocation in begin().
+#include "smc/estimator.hpp"
+#include "smc/random.hpp"
+
+#include "fields.hpp"
+#include "statistics.hpp"
+
+#include <catch2/catch.hpp>
+
+#include <atomic>
+#include <cmath>
+#include <cstdlib>
+#include <limits>
+#include <new>
+#include <vector>
+
+// Counts heap allocations, to show that begin() allocates nothing.
+static std::atomic<std::uint64_t> g_allocations{0};
+void* operator new(std::size_t n) {
+  ++g_allocations;
+  if (void* p = std::malloc(n ? n : 1)) return p;
+  throw std::bad_alloc();
+}
+void operator delete(void* p) noexcept { std::free(p); }
+void operator delete(void* p, std::size_t) noexcept { std::free(p); }
+
+using namespace smc;
+using smc_test::field_kind;
+
+namespace {
+
+constexpr int kBatches = 200;
+// z threshold for a mean whose standard error comes from 200 batch means (t with 199 degrees
+// of freedom): P(|t| ≥ 6) ≈ 1e-8 per test, under 1e-6 for the whole file's ~100 tests.
+constexpr double kBatchZ = 6.0;
+
+radiance_cache_config test_config(double threshold = 32.0) {
+  radiance_cache_config c;
+  c.threshold = threshold;
+  c.max_depth = 4;
+  return c;
+}
+
+glm::vec3 random_point(pcg32& rng) {
+  return glm::vec3(rng.next_float(), rng.next_float(), rng.next_float()) * 2.0f - 1.0f;
+}
+
+// Mean and batch-means standard error of a weighted channel sum w·(estimate - exact).
+struct batch_stat {
+  std::vector<double> batch;
+  double sum = 0.0;
+  int in_batch = 0, per_batch;
+  explicit batch_stat(int n) : per_batch(n / kBatches) {}
+  void add(double v) {
+    sum += v;
+    if (++in_batch == per_batch) {
+      batch.push_back(sum / per_batch);
+      sum = 0.0;
+      in_batch = 0;
+    }
+  }
+  double mean() const {
+    double m = 0.0;
+    for (double b : batch) m += b;
+    return m / double(batch.size());
+  }
+  double standard_error() const {
+    const double m = mean();
+    double v = 0.0;
+    for (double b : batch) v += (b - m) * (b - m);
+    return std::sqrt(v / (double(batch.size()) * double(batch.size() - 1)));
+  }
+};
+
+const glm::dvec3 kChannelWeights(1.0, 2.0, 3.0);  // a weighted sum also catches swapped channels
+
+// n successive in-scatter estimates at random points, the cache learning along the way.
+// noise: L is multiplied by 1 + noise·(2U - 1) (unit mean); fixed_point: all estimates at
+// one point (one leaf) instead of uniform points in the box.
+template <typename Strategy, typename Phase>
+batch_stat run_inscatter(field_kind f, const Phase& phase, const glm::vec3& wo, int n,
+                         std::uint64_t seed, float defensive, const glm::dvec3& exact,
+                         float noise = 1.0f, bool fixed_point = false) {
+  radiance_cache<glm::vec3> cache(test_config());
+  const inscatter_estimator<Strategy> est(cache, defensive);
+  immediate_recorder<> rec(cache);
+  pcg32 rng(seed, 11);
+  batch_stat stat(n);
+  for (int i = 0; i < n; ++i) {
+    const glm::vec3 x = fixed_point ? glm::vec3(0.1f, 0.2f, 0.3f) : random_point(rng);
+    const auto s = est.begin(x, wo, phase, {rng.next_float(), rng.next_float()});
+    const glm::vec3 L =
+        smc_test::field(f, s.direction()) * (1.0f + noise * (2.0f * rng.next_float() - 1.0f));
+    const glm::vec3 v = est.finish(s, L, rec);
+    stat.add(glm::dot(glm::dvec3(v) - exact, kChannelWeights));
+  }
+  return stat;
+}
+
+template <typename Strategy>
+void check_inscatter_unbiased(std::uint64_t seed) {
+  const glm::vec3 wo = glm::normalize(glm::vec3(0.2f, -0.6f, 0.5f));
+  const isotropic_phase iso;
+  const henyey_greenstein fwd(0.3f), back(-0.3f);
+  for (field_kind f : {field_kind::smooth, field_kind::lobe, field_kind::hemisphere}) {
+    auto check = [&](const auto& phase, const char* phase_name, float defensive) {
+      const glm::dvec3 exact = smc_test::exact_integral(f, phase, wo);
+      const auto stat = run_inscatter<Strategy>(f, phase, wo, 100000, seed++, defensive, exact);
+      INFO(Strategy::name() << " " << smc_test::field_name(f) << " " << phase_name << " eps "
+                            << defensive << ": bias " << stat.mean() << " se "
+                            << stat.standard_error());
+      CHECK(std::abs(stat.mean()) <= kBatchZ * stat.standard_error());
+    };
+    check(iso, "isotropic", 0.0f);
+    check(fwd, "HG +0.3", 0.0f);
+    check(back, "HG -0.3", 0.0f);
+    if (Strategy::importance_sampling) check(fwd, "HG +0.3", 0.1f);
+  }
+}
+
+}  // namespace
+
+TEMPLATE_TEST_CASE("in-scatter estimates are unbiased while the cache learns", "[estimator]",
+                   is0_cv0, is0_cv1, is0_cv2, is1_cv0, is1_cv1, is1_cv2) {
+  check_inscatter_unbiased<TestType>(1000);
+}
+
+TEMPLATE_TEST_CASE("ray-marching step estimates are unbiased for the discretised step",
+                   "[estimator]", is0_cv0, is0_cv1, is0_cv2, is1_cv0, is1_cv1, is1_cv2) {
+  const glm::vec3 dir = glm::normalize(glm::vec3(0.2f, 0.9f, -0.4f));
+  const float k_t = 0.55f, k_s = 0.35f;  // e^{-σΔ} and (1 - e^{-σΔ})·α
+  std::uint64_t seed = 2000;
+  for (field_kind f : {field_kind::smooth, field_kind::lobe, field_kind::hemisphere}) {
+    for (float g : {0.0f, 0.3f}) {
+      for (float defensive : {0.0f, 0.1f}) {
+        if (defensive > 0.0f && !TestType::importance_sampling) continue;
+        const henyey_greenstein phase(g);
+        // exact value of the step: k_t·L(ω_ray) + k_s·∫ L Φ(-ω_ray, ·)
+        const glm::dvec3 exact = double(k_t) * glm::dvec3(smc_test::field(f, dir)) +
+                                 double(k_s) * smc_test::exact_integral(f, phase, -dir);
+        radiance_cache<glm::vec3> cache(test_config());
+        const step_estimator<TestType> est(cache, defensive);
+        immediate_recorder<> rec(cache);
+        pcg32 rng(seed++, 12);
+        const int n = 100000;
+        batch_stat stat(n);
+        std::uint64_t transmitted = 0;
+        for (int i = 0; i < n; ++i) {
+          const auto s = est.begin(random_point(rng), dir, k_t, k_s, phase,
+                                   {rng.next_float(), rng.next_float(), rng.next_float()});
+          transmitted += !s.scattered;
+          const glm::vec3 L = smc_test::field(f, s.direction()) * (2.0f * rng.next_float());
+          stat.add(glm::dot(glm::dvec3(est.finish(s, L, rec)) - exact, kChannelWeights));
+        }
+        INFO(TestType::name() << " " << smc_test::field_name(f) << " g " << g << " eps "
+                              << defensive << ": bias " << stat.mean() << " se "
+                              << stat.standard_error() << " transmitted " << transmitted);
+        CHECK(std::abs(stat.mean()) <= kBatchZ * stat.standard_error());
+        CHECK(transmitted > 0);
+        CHECK(transmitted < std::uint64_t(n));
+      }
+    }
+  }
+}
+
+TEST_CASE("negative deeper estimates are used as they are, and stay unbiased", "[estimator]") {
+  // Two vertices: the outer one's L is the inner vertex's SMC estimate, which with signed
+  // unit-mean noise is often negative. For the isotropic phase the inner value is the constant
+  // I = ∫ L/4π, so the outer expectation is I too. Clamping the inner estimate at 0 biases it.
+  const isotropic_phase iso;
+  const field_kind f = field_kind::smooth;
+  const glm::dvec3 exact = smc_test::exact_integral(f, iso, {0, 0, 1});
+  radiance_cache<glm::vec3> cache(test_config());
+  const inscatter_estimator<is1_cv2> est(cache);
+  immediate_recorder<> rec(cache);
+  pcg32 rng(3000, 13);
+  const int n = 100000;
+  batch_stat stat(n);
+  std::uint64_t negative = 0;
+  for (int i = 0; i < n; ++i) {
+    const auto outer =
+        est.begin(random_point(rng), {0, 0, 1}, iso, {rng.next_float(), rng.next_float()});
+    const auto inner =
+        est.begin(random_point(rng), -outer.direction(), iso, {rng.next_float(), rng.next_float()});
+    const float noise = 1.0f + 4.0f * (rng.next_float() - 0.5f);  // in [-1, 3), mean 1
+    const glm::vec3 deeper = est.finish(inner, smc_test::field(f, inner.direction()) * noise, rec);
+    negative += deeper.x < 0.0f;
+    stat.add(glm::dot(glm::dvec3(est.finish(outer, deeper, rec)) - exact, kChannelWeights));
+  }
+  INFO("bias " << stat.mean() << " se " << stat.standard_error() << " negative " << negative);
+  CHECK(negative > std::uint64_t(n / 20));
+  CHECK(std::abs(stat.mean()) <= kBatchZ * stat.standard_error());
+  // the cache kept negative coefficients where they arose? At least its records were accepted.
+  CHECK(cache.stats().rejected_records == 0);
+  CHECK(cache.stats().records == std::uint64_t(2 * n));
+}
+
+TEST_CASE("is1_cv2 reduces the error of plain MC on the smooth field", "[estimator]") {
+  // RMSE over 16 independent runs of N = 2^15 noise-free estimates in one leaf (T = 32).
+  // Measured: is0_cv0's RMSE is about 11 times is1_cv2's; the test asks for 4 (the ratio's
+  // own uncertainty from 16 runs is about 25 %).
+  const isotropic_phase iso;
+  const field_kind f = field_kind::smooth;
+  const glm::vec3 wo(0, 0, 1);
+  const glm::dvec3 exact = smc_test::exact_integral(f, iso, wo);
+  const int runs = 16, n = 1 << 15;
+  double mse_mc = 0.0, mse_smc = 0.0;
+  for (int r = 0; r < runs; ++r) {
+    const auto mc =
+        run_inscatter<is0_cv0>(f, iso, wo, n, 4000 + std::uint64_t(r), 0.0f, exact, 0.0f, true);
+    const auto smc_run =
+        run_inscatter<is1_cv2>(f, iso, wo, n, 5000 + std::uint64_t(r), 0.0f, exact, 0.0f, true);
+    mse_mc += mc.mean() * mc.mean() / runs;
+    mse_smc += smc_run.mean() * smc_run.mean() / runs;
+  }
+  const double ratio = std::sqrt(mse_mc / mse_smc);
+  INFO("RMSE is0_cv0 " << std::sqrt(mse_mc) << " is1_cv2 " << std::sqrt(mse_smc) << " ratio "
+                       << ratio);
+  CHECK(ratio >= 4.0);
+}
+
+TEST_CASE("non-finite L is not recorded, is counted, and finish() stays finite", "[estimator]") {
+  radiance_cache<glm::vec3> cache(test_config());
+  const inscatter_estimator<is1_cv2> est(cache);
+  const step_estimator<is1_cv2> step(cache);
+  immediate_recorder<> rec(cache);
+  pcg32 rng(6000, 14);
+  const isotropic_phase iso;
+  for (int i = 0; i < 20000; ++i) {  // learn something first
+    const auto s =
+        est.begin(random_point(rng), {0, 0, 1}, iso, {rng.next_float(), rng.next_float()});
+    est.finish(s, smc_test::field(field_kind::lobe, s.direction()), rec);
+  }
+  const auto before = cache.stats();
+  const auto leaf_before = cache.leaf(cache.leaf_at({0.1f, 0.2f, 0.3f}));
+  const float nan = std::numeric_limits<float>::quiet_NaN();
+  const float inf = std::numeric_limits<float>::infinity();
+  for (const glm::vec3 bad : {glm::vec3(nan, 0, 0), glm::vec3(0, inf, 0), glm::vec3(0, 0, -inf)}) {
+    const auto s = est.begin({0.1f, 0.2f, 0.3f}, {0, 0, 1}, iso, {0.3f, 0.7f});
+    const glm::vec3 v = est.finish(s, bad, rec);
+    CHECK((std::isfinite(v.x) && std::isfinite(v.y) && std::isfinite(v.z)));
+    CHECK(v == s.G);  // documented: the snapshot's G
+    const auto t = step.begin({0.1f, 0.2f, 0.3f}, {0, 1, 0}, 0.5f, 0.4f, iso, {0.2f, 0.5f, 0.5f});
+    const glm::vec3 w = step.finish(t, bad, rec);
+    CHECK(w == t.G);
+  }
+  const auto after = cache.stats();
+  CHECK(after.rejected_records == before.rejected_records + 6);
+  CHECK(after.records == before.records);
+  CHECK(after.splits == before.splits);
+  const auto& leaf_after = cache.leaf(cache.leaf_at({0.1f, 0.2f, 0.3f}));
+  for (std::uint32_t k = 0; k < leaf_after.cells(); ++k) {
+    CHECK(leaf_after.coefficient(k) == leaf_before.coefficient(k));
+    CHECK(leaf_after.pdf_coefficient(k) == leaf_before.pdf_coefficient(k));
+    CHECK(leaf_after.counter(k) == leaf_before.counter(k));
+  }
+}
+
+TEST_CASE("begin() allocates nothing", "[estimator]") {
+  radiance_cache<glm::vec3> cache(test_config());
+  const inscatter_estimator<is1_cv2> est(cache, 0.1f);
+  const step_estimator<is1_cv2> step(cache, 0.1f);
+  immediate_recorder<> rec(cache);
+  pcg32 rng(7000, 15);
+  const henyey_greenstein hg(0.3f);
+  for (int i = 0; i < 50000; ++i) {
+    const auto s =
+        est.begin(random_point(rng), {0, 0, 1}, hg, {rng.next_float(), rng.next_float()});
+    est.finish(s, smc_test::field(field_kind::smooth, s.direction()), rec);
+  }
+  REQUIRE(cache.stats().splits > 0);
+  const std::uint64_t before = g_allocations.load();
+  float sink = 0.0f;
+  for (int i = 0; i < 10000; ++i) {
+    const auto s =
+        est.begin(random_point(rng), {0, 0, 1}, hg, {rng.next_float(), rng.next_float()});
+    const auto t = step.begin(random_point(rng), {0, 1, 0}, 0.5f, 0.4f, hg,
+                              {rng.next_float(), rng.next_float(), rng.next_float()});
+    sink += s.pdf + t.pdf;
+  }
+  CHECK(g_allocations.load() == before);
+  CHECK(sink > 0.0f);
+}
+
+TEST_CASE("the callback wrapper equals begin + trace + finish", "[estimator]") {
+  radiance_cache<glm::vec3> a(test_config()), b(test_config());
+  const inscatter_estimator<is1_cv2> ea(a), eb(b);
+  immediate_recorder<> ra(a), rb(b);
+  const isotropic_phase iso;
+  pcg32 rng(8000, 16);
+  for (int i = 0; i < 5000; ++i) {
+    const glm::vec3 x = random_point(rng);
+    const glm::vec2 u{rng.next_float(), rng.next_float()};
+    auto trace = [](const glm::vec3&, const glm::vec3& w) {
+      return smc_test::field(field_kind::lobe, w);
+    };
+    const glm::vec3 v1 = ea.estimate(x, {0, 0, 1}, iso, u, trace, ra);
+    const auto s = eb.begin(x, {0, 0, 1}, iso, u);
+    const glm::vec3 v2 = eb.finish(s, trace(x, s.direction()), rb);
+    REQUIRE(v1 == v2);
+  }
+  CHECK(a.stats().splits == b.stats().splits);
+}
