@@ -297,8 +297,12 @@ TEST_CASE("the callback wrapper equals begin + trace + finish", "[estimator]") {
     };
     const glm::vec3 v1 = ea.estimate(x, {0, 0, 1}, iso, u, trace, ra);
     const auto s = eb.begin(x, {0, 0, 1}, iso, u);
-    const glm::vec3 v2 = eb.finish(s, trace(x, s.direction()), rb);
+    const glm::vec3 L = trace(x, s.direction());
+    const glm::vec3 v2 = eb.finish(s, L, rb);
     REQUIRE(v1 == v2);
+    // the affine form a wavefront renderer accumulates forward
+    const glm::vec3 affine = s.offset() + s.weight() * L;
+    REQUIRE(glm::length(affine - v2) <= 1e-4f * (1.0f + glm::length(v2)));
   }
   CHECK(a.stats().splits == b.stats().splits);
 }

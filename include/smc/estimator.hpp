@@ -91,6 +91,10 @@ struct inscatter_sample {
   grid_shape shape;
   std::uint32_t cell;
   const glm::vec3& direction() const { return wi; }
+  // finish() is affine in L: estimate = offset() + weight()·L. A wavefront renderer can
+  // accumulate it forward like emission and throughput (docs/embedding.md).
+  Spectrum offset() const { return G - g_radiance * (inv_four_pi / pdf); }
+  float weight() const { return phase / pdf; }
 };
 
 template <typename Strategy, typename Spectrum = glm::vec3>

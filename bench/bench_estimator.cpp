@@ -1,0 +1,119 @@
+// Cost of one in-scatter vertex, begin + finish with immediate learning, in a cache whose
+// leaves at the queried region are at octree depth 4, 5 or 6 (512, 2048, 8192 cells), for
+// is0_cv0 (no cache), is1_cv2 and is1_cv2 with the defensive mixture. Also the ray-marching
+// step and the octree lookup alone.
+//
+//   build/release/bench/smc-bench-estimator --benchmark_out=est.json --benchmark_out_format=json
+#include "smc/estimator.hpp"
+#include "smc/random.hpp"
+
+#include <benchmark/benchmark.h>
+
+#include <glm/geometric.hpp>
+
+#include <cmath>
+#include <vector>
+
+namespace {
+
+using namespace smc;
+
+glm::vec3 field(const glm::vec3& w) {
+  return glm::vec3(1.0f + 0.5f * w.x, 0.6f + 0.3f * w.z * w.z, 0.3f);
+}
+
+// Points in the region [-1, -1 + 2^-d·2]^3·…: one depth-d leaf's box and its neighbours.
+glm::vec3 region_point(pcg32& rng, float size) {
+  return glm::vec3(-1.0f) + size * glm::vec3(rng.next_float(), rng.next_float(), rng.next_float());
+}
+
+// A cache refined down to depth d around the (-1, -1, -1) corner.
+radiance_cache<glm::vec3> trained_cache(std::uint32_t depth) {
+  radiance_cache_config c;
+  c.threshold = 4.0;
+  c.max_depth = depth;
+  radiance_cache<glm::vec3> cache(c);
+  const inscatter_estimator<is1_cv2> est(cache);
+  immediate_recorder<> rec(cache);
+  const isotropic_phase iso;
+  pcg32 rng(1, 1);
+  const float size = 2.0f / float(1u << depth) * 2.0f;  // 2 × 2 × 2 leaves of depth d
+  while (true) {
+    for (int i = 0; i < 100000; ++i) {
+      const auto s =
+          est.begin(region_point(rng, size), {0, 0, 1}, iso, {rng.next_float(), rng.next_float()});
+      est.finish(s, field(s.direction()), rec);
+    }
+    const auto leaf = cache.leaf_at(glm::vec3(-1.0f) + 0.5f * size);
+    if (cache.tree().depth(leaf) >= depth) break;
+  }
+  return cache;
+}
+
+template <typename Strategy>
+void BM_inscatter_vertex(benchmark::State& state) {
+  const auto depth = std::uint32_t(state.range(0));
+  auto cache = trained_cache(depth);
+  const inscatter_estimator<Strategy> est(cache, float(state.range(1)) / 100.0f);
+  immediate_recorder<> rec(cache);
+  const henyey_greenstein phase(0.3f);
+  pcg32 rng(2, 2);
+  const float size = 2.0f / float(1u << depth) * 2.0f;
+  std::vector<glm::vec3> points(4096);
+  std::vector<glm::vec2> us(4096);
+  for (auto& p : points) p = region_point(rng, size);
+  for (auto& u : us) u = {rng.next_float(), rng.next_float()};
+  std::size_t i = 0;
+  for (auto _ : state) {
+    const std::size_t j = i++ & 4095;
+    const auto s = est.begin(points[j], {0, 0, 1}, phase, us[j]);
+    const glm::vec3 L = field(s.direction());
+    benchmark::DoNotOptimize(est.finish(s, L, rec));
+  }
+  const auto st = cache.stats();
+  state.counters["leaf_cells"] = double(cache.leaf(cache.leaf_at(points[0])).cells());
+  state.counters["depth"] = double(st.depth);
+  state.counters["leaves"] = double(st.leaves);
+}
+
+void BM_step_vertex(benchmark::State& state) {
+  const auto depth = std::uint32_t(state.range(0));
+  auto cache = trained_cache(depth);
+  const step_estimator<is1_cv2> est(cache, 0.1f);
+  immediate_recorder<> rec(cache);
+  const isotropic_phase phase;
+  pcg32 rng(3, 3);
+  const float size = 2.0f / float(1u << depth) * 2.0f;
+  const glm::vec3 dir = glm::normalize(glm::vec3(0.3f, 0.4f, 0.8f));
+  std::size_t i = 0;
+  std::vector<glm::vec3> points(4096), us(4096);
+  for (auto& p : points) p = region_point(rng, size);
+  for (auto& u : us) u = {rng.next_float(), rng.next_float(), rng.next_float()};
+  for (auto _ : state) {
+    const std::size_t j = i++ & 4095;
+    const auto s = est.begin(points[j], dir, 0.7f, 0.25f, phase, us[j]);
+    benchmark::DoNotOptimize(est.finish(s, field(s.direction()), rec));
+  }
+}
+
+void BM_locate(benchmark::State& state) {
+  const auto depth = std::uint32_t(state.range(0));
+  const auto cache = trained_cache(depth);
+  pcg32 rng(4, 4);
+  const float size = 2.0f / float(1u << depth) * 2.0f;
+  std::vector<glm::vec3> points(4096);
+  for (auto& p : points) p = region_point(rng, size);
+  std::size_t i = 0;
+  for (auto _ : state) benchmark::DoNotOptimize(cache.leaf_at(points[i++ & 4095]));
+}
+
+}  // namespace
+
+BENCHMARK_TEMPLATE(BM_inscatter_vertex, is0_cv0)->Args({4, 0})->Args({6, 0});
+BENCHMARK_TEMPLATE(BM_inscatter_vertex, is1_cv2)->Args({4, 0})->Args({5, 0})->Args({6, 0});
+BENCHMARK_TEMPLATE(BM_inscatter_vertex, is1_cv2)->Args({4, 10})->Args({6, 10});
+BENCHMARK_TEMPLATE(BM_inscatter_vertex, is0_cv2)->Args({4, 0});
+BENCHMARK(BM_step_vertex)->Arg(4)->Arg(6);
+BENCHMARK(BM_locate)->Arg(4)->Arg(6);
+
+BENCHMARK_MAIN();
