@@ -11,6 +11,8 @@ option(SMC_INSTALL "Generate the install rules" ${PROJECT_IS_TOP_LEVEL})
 
 include(GNUInstallDirs)
 find_package(glm CONFIG REQUIRED)
+set(THREADS_PREFER_PTHREAD_FLAG ON)
+find_package(Threads REQUIRED)
 
 # ---- the library: header-only, C++17, GLM only --------------------------------------------
 add_library(smc INTERFACE)
@@ -30,6 +32,11 @@ if(PROJECT_IS_TOP_LEVEL)
   target_link_libraries(smc_warnings INTERFACE smc_sanitizers)
 endif()
 
+if(SMC_BUILD_EXAMPLES)
+  # the reference integrator's command lines and images (Debian: libcli11-dev, libpng-dev)
+  find_package(CLI11 CONFIG REQUIRED)
+  find_package(PNG REQUIRED)
+endif()
 if(SMC_BUILD_TESTS)
   enable_testing()
   add_subdirectory(tests)

@@ -7,3 +7,8 @@ target_link_libraries(smc-bench-estimator PRIVATE smc::smc benchmark::benchmark 
 add_executable(smc-convergence convergence.cpp)
 target_link_libraries(smc-convergence PRIVATE smc::smc smc_warnings)
 target_include_directories(smc-convergence PRIVATE ${PROJECT_SOURCE_DIR}/tests)
+
+if(SMC_BUILD_EXAMPLES)  # the Figure 3 study runs the reference integrator
+  add_executable(smc-figure3 figure3.cpp)
+  target_link_libraries(smc-figure3 PRIVATE smc_render_core CLI11::CLI11 smc_warnings)
+endif()

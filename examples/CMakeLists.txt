@@ -1,6 +1,18 @@
 add_executable(smc-cache-demo cache_demo.cpp)
 target_link_libraries(smc-cache-demo PRIVATE smc::smc smc_warnings)
 
-# `cmake --workflow --preset demo` builds this target, which runs the demo.
-add_custom_target(run_demo COMMAND smc-cache-demo USES_TERMINAL
-  COMMENT "Running the smc demo")
+# The reference integrator (examples/render): a library for the tests and the study, and the
+# smc-render program. CLI11 and libpng come from Debian (libcli11-dev, libpng-dev).
+add_library(smc_render_core STATIC render/image.cpp)
+target_include_directories(smc_render_core PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/render)
+target_link_libraries(smc_render_core PUBLIC smc::smc PNG::PNG Threads::Threads PRIVATE smc_warnings)
+
+add_executable(smc-render render/render.cpp)
+target_link_libraries(smc-render PRIVATE smc_render_core CLI11::CLI11 smc_warnings)
+
+add_executable(smc-demo render/demo.cpp)
+target_link_libraries(smc-demo PRIVATE smc_render_core CLI11::CLI11 smc_warnings)
+
+# `cmake --workflow --preset demo` builds this target, which runs the demo (≈ 30 s).
+add_custom_target(run_demo COMMAND smc-demo --png ${CMAKE_BINARY_DIR}/demo.png USES_TERMINAL
+  COMMENT "Running the smc demo: plain MC vs the SMC radiance cache at equal time")

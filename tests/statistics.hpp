@@ -49,6 +49,43 @@ inline double gamma_q(double a, double x) {
   return x < a + 1.0 ? 1.0 - gamma_p_series(a, x) : gamma_q_fraction(a, x);
 }
 
+// Regularised incomplete beta I_x(a, b) by its continued fraction (modified Lentz).
+inline double incomplete_beta(double a, double b, double x) {
+  if (!(x >= 0.0 && x <= 1.0)) return std::numeric_limits<double>::quiet_NaN();
+  if (x == 0.0 || x == 1.0) return x;
+  if (x > (a + 1.0) / (a + b + 2.0)) return 1.0 - incomplete_beta(b, a, 1.0 - x);
+  const double front = std::exp(std::lgamma(a + b) - std::lgamma(a) - std::lgamma(b) +
+                                a * std::log(x) + b * std::log1p(-x)) /
+                       a;
+  const double tiny = 1e-300;
+  double f = 1.0, c = 1.0, d = 0.0;
+  for (int i = 0; i <= 100000; ++i) {
+    const int m = i / 2;
+    double num;
+    if (i == 0)
+      num = 1.0;
+    else if (i % 2 == 0)
+      num = (m * (b - m) * x) / ((a + 2.0 * m - 1.0) * (a + 2.0 * m));
+    else
+      num = -((a + m) * (a + b + m) * x) / ((a + 2.0 * m) * (a + 2.0 * m + 1.0));
+    d = 1.0 + num * d;
+    if (std::abs(d) < tiny) d = tiny;
+    d = 1.0 / d;
+    c = 1.0 + num / c;
+    if (std::abs(c) < tiny) c = tiny;
+    const double cd = c * d;
+    f *= cd;
+    if (std::abs(1.0 - cd) < 1e-15) break;
+  }
+  return front * (f - 1.0);
+}
+
+// Two-sided Student-t tail P(|T_dof| ≥ t): for means whose standard error is estimated from
+// a few independent runs.
+inline double student_t_two_sided(double t, double dof) {
+  return incomplete_beta(0.5 * dof, 0.5, dof / (dof + t * t));
+}
+
 // P(χ²_dof ≥ x).
 inline double chi2_survival(double x, double dof) { return gamma_q(0.5 * dof, 0.5 * x); }
 

@@ -15,8 +15,21 @@
 #include <new>
 #include <vector>
 
-// Counts heap allocations, to show that begin() allocates nothing.
+// Counts heap allocations, to show that begin() allocates nothing. Sanitizer builds replace
+// operator new themselves, so there the count is not available (the release run checks it).
+#if defined(__SANITIZE_ADDRESS__) || defined(__SANITIZE_THREAD__)
+#define SMC_TEST_COUNTS_ALLOCATIONS 0
+#elif defined(__has_feature)
+#if __has_feature(address_sanitizer) || __has_feature(thread_sanitizer)
+#define SMC_TEST_COUNTS_ALLOCATIONS 0
+#endif
+#endif
+#ifndef SMC_TEST_COUNTS_ALLOCATIONS
+#define SMC_TEST_COUNTS_ALLOCATIONS 1
+#endif
+
 static std::atomic<std::uint64_t> g_allocations{0};
+#if SMC_TEST_COUNTS_ALLOCATIONS
 void* operator new(std::size_t n) {
   ++g_allocations;
   if (void* p = std::malloc(n ? n : 1)) return p;
@@ -24,6 +37,7 @@ void* operator new(std::size_t n) {
 }
 void operator delete(void* p) noexcept { std::free(p); }
 void operator delete(void* p, std::size_t) noexcept { std::free(p); }
+#endif
 
 using namespace smc;
 using smc_test::field_kind;
@@ -258,6 +272,10 @@ TEST_CASE("non-finite L is not recorded, is counted, and finish() stays finite",
 }
 
 TEST_CASE("begin() allocates nothing", "[estimator]") {
+  if (!SMC_TEST_COUNTS_ALLOCATIONS) {
+    WARN("allocation counting is off in sanitizer builds");
+    return;
+  }
   radiance_cache<glm::vec3> cache(test_config());
   const inscatter_estimator<is1_cv2> est(cache, 0.1f);
   const step_estimator<is1_cv2> step(cache, 0.1f);

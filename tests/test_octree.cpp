@@ -3,6 +3,8 @@
 
 #include <catch2/catch.hpp>
 
+#include <glm/geometric.hpp>
+
 #include <cmath>
 #include <limits>
 #include <vector>
@@ -100,4 +102,52 @@ TEST_CASE("invalid bounds are refused with a message", "[octree]") {
   CHECK_THROWS_WITH(tree_t(aabb{{0, 0, 0}, {0, 1, 1}}, tag{}), Catch::Contains("lower < upper"));
   CHECK_THROWS_AS(tree_t(aabb{{1, 0, 0}, {0, 1, 1}}, tag{}), std::invalid_argument);
   CHECK_THROWS_AS(tree_t(aabb{{nan, 0, 0}, {1, 1, 1}}, tag{}), std::invalid_argument);
+}
+
+TEST_CASE("ray traversal visits the crossed leaves in order", "[octree]") {
+  const aabb bounds{{-1, -1, -1}, {1, 1, 1}};
+  tree_t tree(bounds, tag{});
+  pcg32 rng(5, 5);
+  for (int s = 0; s < 200; ++s) {
+    const auto loc = tree.locate(random_point(rng, {{-1, -1, -1}, {0.3f, 0.2f, 0.5f}}));
+    if (tree.depth(loc.leaf) < 6) tree.split(loc.leaf, child_of);
+  }
+  for (int n = 0; n < 5000; ++n) {
+    glm::vec3 o = random_point(rng, {{-3, -3, -3}, {3, 3, 3}});
+    glm::vec3 d = glm::normalize(random_point(rng, bounds));
+    if (n % 10 == 0) d = glm::vec3(0, 0, n % 20 == 0 ? 1.0f : -1.0f);  // axis-aligned rays
+    if (n % 10 == 0) o = glm::vec3(0.0f, 0.0f, -4.0f * d.z);           // along a splitting plane
+    float prev = -1.0f, covered = 0.0f, first = -1.0f;
+    bool ordered = true, contains = true;
+    tree.for_each_leaf_along(o, d, 0.0f, 100.0f, [&](float t_in, float t_out, tree_t::index leaf) {
+      if (first < 0.0f) first = t_in;
+      ordered &= prev < 0.0f || std::abs(t_in - prev) <= 1e-4f;
+      ordered &= t_out > t_in;
+      prev = t_out;
+      covered += t_out - t_in;
+      // the midpoint of the interval lies in the leaf's box
+      const glm::vec3 mid = o + 0.5f * (t_in + t_out) * d;
+      const aabb b = tree.box_of(leaf);
+      contains &= mid.x >= b.lower.x - 1e-4f && mid.x <= b.upper.x + 1e-4f &&
+                  mid.y >= b.lower.y - 1e-4f && mid.y <= b.upper.y + 1e-4f &&
+                  mid.z >= b.lower.z - 1e-4f && mid.z <= b.upper.z + 1e-4f;
+    });
+    REQUIRE(ordered);
+    REQUIRE(contains);
+    // the intervals cover the chord through the box
+    float lo = 0.0f, hi = 100.0f;
+    bool hit = true;
+    for (int a = 0; a < 3; ++a) {
+      if (d[a] == 0.0f) {
+        hit &= o[a] >= -1.0f && o[a] <= 1.0f;
+        continue;
+      }
+      float ta = (-1.0f - o[a]) / d[a], tb = (1.0f - o[a]) / d[a];
+      if (ta > tb) std::swap(ta, tb);
+      lo = std::max(lo, ta);
+      hi = std::min(hi, tb);
+    }
+    const float chord = hit && hi > lo ? hi - lo : 0.0f;
+    REQUIRE(std::abs(covered - chord) <= 1e-4f);
+  }
 }

@@ -52,3 +52,17 @@ TEST_CASE("normal tail", "[statistics]") {
   CHECK(normal_two_sided(z_threshold) <= test_alpha * 1.05);
   CHECK(normal_two_sided(z_threshold) >= test_alpha * 0.5);
 }
+
+TEST_CASE("Student-t tail matches tables", "[statistics]") {
+  struct row {
+    double t, dof, p;
+  };
+  // two-sided critical values (NIST handbook 1.3.6.7.2)
+  const row table[] = {{2.228139, 10, 0.05}, {3.169273, 10, 0.01},  {2.042272, 30, 0.05},
+                       {12.706205, 1, 0.05}, {1.983972, 100, 0.05}, {4.781088, 9, 0.001}};
+  for (const auto& r : table) CHECK(std::abs(student_t_two_sided(r.t, r.dof) - r.p) <= 1e-3 * r.p);
+  CHECK(student_t_two_sided(0.0, 5) == Approx(1.0));
+  // large dof: the normal tail
+  CHECK(std::abs(student_t_two_sided(3.0, 1e6) - normal_two_sided(3.0)) <= 1e-5);
+  CHECK(incomplete_beta(2.0, 3.0, 0.4) == Approx(0.5248).epsilon(1e-4));
+}

@@ -64,7 +64,7 @@ class bspline_grid {
   }
 
   // Mean of all coefficients = G for the isotropic phase function, O(1).
-  Spectrum mean() const { return scaled(sum_, 1.0 / double(size())); }
+  Spectrum mean() const { return scaled(sum_, inv_size_); }
 
   // Polar values P_0 (t = 0) and P_1 (t = 1).
   Spectrum polar_value(int pole) const {
@@ -127,6 +127,7 @@ class bspline_grid {
 
   // Recomputes the maintained sums from the coefficients, O(N).
   void rebuild_sums() {
+    inv_size_ = 1.0 / double(size());
     zero_wide(sum_);
     zero_wide(row_sum_[0]);
     zero_wide(row_sum_[1]);
@@ -172,6 +173,7 @@ class bspline_grid {
   std::vector<Spectrum> coeffs_;
   wide sum_{};
   wide row_sum_[2]{};
+  double inv_size_ = 1.0;
 };
 
 }  // namespace smc

@@ -139,15 +139,21 @@ class inscatter_estimator {
   // Fig. 2, second half: G + (f - g)/p with f = L·Φ, g = g̃/4π; the record goes to rec.
   template <typename Recorder>
   Spectrum finish(const sample& s, const Spectrum& L, Recorder& rec) const {
-    if (!is_finite(L)) {
-      rec.reject();
-      return s.G;
-    }
-    const Spectrum residual = (L * s.phase - s.g_radiance * inv_four_pi) / s.pdf;
+    record(s, L, rec);
+    return value(s, L);
+  }
+  // The two halves of finish(), for renderers that estimate with one L and learn from
+  // another (e.g. Russian roulette: estimate with L/q, learn from L).
+  Spectrum value(const sample& s, const Spectrum& L) const {
+    if (!is_finite(L)) return s.G;
+    return s.G + (L * s.phase - s.g_radiance * inv_four_pi) / s.pdf;
+  }
+  template <typename Recorder>
+  void record(const sample& s, const Spectrum& L, Recorder& rec) const {
+    if (!is_finite(L)) return rec.reject();
     if constexpr (Strategy::uses_cache)
       rec.template record<order>(
           vertex_record<Spectrum>{s.position, s.wi, L, s.g_radiance, s.leaf, s.shape, s.cell});
-    return s.G + residual;
   }
 
   // Convenience: begin, trace(x, ω_i) → L, finish.
@@ -269,17 +275,20 @@ class step_estimator {
   // G + (f - g)/p over the virtual domain; the record (x, traced direction, L) goes to rec.
   template <typename Recorder>
   Spectrum finish(const sample& s, const Spectrum& L, Recorder& rec) const {
-    if (!is_finite(L)) {
-      rec.reject();
-      return s.G;
-    }
-    const Spectrum residual = s.scattered
-                                  ? (L * s.phase - s.g_radiance * inv_four_pi) * (s.k_s / s.pdf)
-                                  : (L - s.g_radiance) * (s.k_t / s.pdf);
+    record(s, L, rec);
+    return value(s, L);
+  }
+  Spectrum value(const sample& s, const Spectrum& L) const {
+    if (!is_finite(L)) return s.G;
+    return s.G + (s.scattered ? (L * s.phase - s.g_radiance * inv_four_pi) * (s.k_s / s.pdf)
+                              : (L - s.g_radiance) * (s.k_t / s.pdf));
+  }
+  template <typename Recorder>
+  void record(const sample& s, const Spectrum& L, Recorder& rec) const {
+    if (!is_finite(L)) return rec.reject();
     if constexpr (Strategy::uses_cache)
       rec.template record<order>(
           vertex_record<Spectrum>{s.position, s.wi, L, s.g_radiance, s.leaf, s.shape, s.cell});
-    return s.G + residual;
   }
 
   template <typename Phase, typename Trace, typename Recorder>

@@ -142,6 +142,73 @@ class octree {
     return {n, outside};
   }
 
+  // Visits the leaves a ray segment o + t·d, t ∈ [t0, t1], crosses, in order along the ray:
+  // f(t_in, t_out, leaf), with consecutive intervals sharing their ends. The segment is first
+  // clipped to the bounds (nothing is visited if it misses them). Top-down: each internal
+  // node splits its interval at the ray's crossings of its three mid-planes, and each piece
+  // goes to the child containing the piece's midpoint, so the cost is O(nodes crossed) and a
+  // ray grazing a plane or an edge never stalls.
+  template <typename F>
+  void for_each_leaf_along(const glm::vec3& o, const glm::vec3& d, float t0, float t1,
+                           F&& f) const {
+    float lo = t0, hi = t1;
+    for (int a = 0; a < 3; ++a) {  // slab clip to the root box
+      if (d[a] == 0.0f) {
+        if (o[a] < bounds_.lower[a] || o[a] > bounds_.upper[a]) return;
+        continue;
+      }
+      float ta = (bounds_.lower[a] - o[a]) / d[a], tb = (bounds_.upper[a] - o[a]) / d[a];
+      if (ta > tb) std::swap(ta, tb);
+      lo = ta > lo ? ta : lo;
+      hi = tb < hi ? tb : hi;
+    }
+    if (!(lo < hi)) return;
+    const glm::vec3 inv_d(d.x != 0.0f ? 1.0f / d.x : 0.0f, d.y != 0.0f ? 1.0f / d.y : 0.0f,
+                          d.z != 0.0f ? 1.0f / d.z : 0.0f);
+    struct item {
+      index node;
+      glm::vec3 centre, half;
+      float ta, tb;
+    };
+    item stack[4 * 64];  // ≤ 3 pending siblings per level
+    int top = 0;
+    stack[top++] = {root, bounds_.centre(), 0.5f * bounds_.extent(), lo, hi};
+    while (top > 0) {
+      const item it = stack[--top];
+      const node& nd = nodes_[it.node];
+      if (nd.first_child == 0) {
+        f(it.ta, it.tb, it.node);
+        continue;
+      }
+      // the interval's pieces between the crossings of the three mid-planes, in order
+      float cuts[5];
+      int n = 0;
+      cuts[n++] = it.ta;
+      for (int a = 0; a < 3; ++a) {
+        if (d[a] == 0.0f) continue;
+        const float tm = (it.centre[a] - o[a]) * inv_d[a];
+        if (tm > it.ta && tm < it.tb) cuts[n++] = tm;
+      }
+      for (int a = 2; a < n; ++a)  // insertion sort of ≤ 3 crossings
+        for (int b = a; b > 1 && cuts[b] < cuts[b - 1]; --b) std::swap(cuts[b], cuts[b - 1]);
+      cuts[n++] = it.tb;
+      const glm::vec3 child_half = 0.5f * it.half;
+      for (int k = n - 2; k >= 0; --k) {  // pushed last to first: popped in ray order
+        if (!(cuts[k + 1] > cuts[k])) continue;
+        const glm::vec3 m = o + (0.5f * (cuts[k] + cuts[k + 1])) * d;
+        std::uint32_t oct = 0;
+        glm::vec3 c = it.centre;
+        for (int a = 0; a < 3; ++a) {
+          const bool upper = m[a] >= it.centre[a];
+          oct |= std::uint32_t(upper) << a;
+          c[a] += upper ? child_half[a] : -child_half[a];
+        }
+        if (top < int(sizeof(stack) / sizeof(stack[0])))
+          stack[top++] = {nd.first_child + oct, c, child_half, cuts[k], cuts[k + 1]};
+      }
+    }
+  }
+
   // The box of node n, in O(depth).
   aabb box_of(index n) const {
     std::uint32_t octants[64];

@@ -27,6 +27,7 @@
 #include <sstream>
 #include <stdexcept>
 #include <string>
+#include <utility>
 
 namespace smc {
 
@@ -90,6 +91,14 @@ class radiance_cache {
   // The leaf containing x (clamped into the bounds if outside; counted).
   index leaf_at(const glm::vec3& x) const { return tree_.locate(x).leaf; }
   const leaf_cache& leaf(index n) const { return tree_.payload(n); }
+
+  // Visits the leaves the segment o + t·d, t ∈ [t0, t1], crosses: f(t_in, t_out, leaf), in
+  // order (the ray control variate sums leaf means against transmittance with it, §8).
+  template <typename F>
+  void for_each_leaf_along(const glm::vec3& o, const glm::vec3& d, float t0, float t1,
+                           F&& f) const {
+    tree_.for_each_leaf_along(o, d, t0, t1, std::forward<F>(f));
+  }
   bool is_leaf(index n) const { return tree_.is_leaf(n); }
 
   // Adds the record (x, ω, L) to the leaf at x (method.md §4), then refines that leaf if its
@@ -165,7 +174,8 @@ class radiance_cache {
   // §4.3-4.4: refine leaf n if its mean counter reached T (and the root's PDF is positive).
   void maybe_refine(index n) {
     const leaf_cache& c = tree_.payload(n);
-    if (c.mean_counter() < config_.threshold) return;
+    // mean counter ≥ T, without a division on this per-record path
+    if (double(c.counter_sum()) < config_.threshold * double(c.cells())) return;
     // The root is blocked until both of its cells have q > 0 (then every PDF below is > 0).
     if (n == tree_type::root && !c.pdf_coefficients_positive()) return;
     if (tree_.depth(n) >= config_.max_depth) {

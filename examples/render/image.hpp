@@ -1,0 +1,36 @@
+// An RGB float image with PFM input/output (scenes.md: "PF", little-endian scale -1, rows
+// bottom to top) and tone-mapped sRGB PNG output through libpng.
+#pragma once
+
+#include <glm/vec3.hpp>
+
+#include <cstdint>
+#include <string>
+#include <vector>
+
+namespace render {
+
+struct image {
+  int width = 0, height = 0;
+  std::vector<glm::vec3> pixels;  // row-major from the top-left
+
+  image() = default;
+  image(int w, int h)
+      : width(w), height(h), pixels(std::size_t(w) * std::size_t(h), glm::vec3(0.0f)) {}
+  glm::vec3& at(int x, int y) {
+    return pixels[std::size_t(y) * std::size_t(width) + std::size_t(x)];
+  }
+  const glm::vec3& at(int x, int y) const {
+    return pixels[std::size_t(y) * std::size_t(width) + std::size_t(x)];
+  }
+};
+
+// Throws std::runtime_error with the file name on failure.
+void write_pfm(const image& img, const std::string& path);
+image read_pfm(const std::string& path);
+// Linear RGB × exposure, clamped, sRGB-encoded, 8 bits.
+void write_png(const image& img, const std::string& path, float exposure = 1.0f);
+// Images side by side with a gap (equal heights).
+image side_by_side(const std::vector<image>& images, int gap = 4);
+
+}  // namespace render

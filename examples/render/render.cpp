@@ -1,0 +1,110 @@
+// smc-render: the reference volumetric path tracer for the testbed scene (docs/scenes.md),
+// with the SMC radiance cache in any of the paper's strategies and three estimators.
+//
+//   smc-render --scene testbed --albedo 0.8 --width 64 --height 64 --spp 256
+//              --strategy is1_cv2 --threshold 256 --seed 1 --threads 2 --output out.pfm
+#include "image.hpp"
+#include "progress.hpp"
+#include "renderer.hpp"
+
+#include <CLI/CLI.hpp>
+
+#include <cstdio>
+#include <exception>
+
+int main(int argc, char** argv) {
+  CLI::App app{"smc-render: a volumetric path tracer with a sequential Monte Carlo radiance cache"};
+  std::string scene_name = "testbed", strategy = "is1_cv2", estimator = "ray-cv", output, png;
+  float albedo = 0.8f;
+  int width = 64, height = 64, spp = 0, threads = 1;
+  double time_budget = 0.0, threshold = 256.0, budget_mb = 1024.0;
+  std::uint64_t seed = 1;
+  std::uint32_t max_depth = 8;
+  render::integrator_settings settings;
+  bool quiet = false;
+  app.add_option("--scene", scene_name, "scene")->check(CLI::IsMember({"testbed"}));
+  app.add_option("--albedo", albedo, "single-scattering albedo")->check(CLI::Range(0.0f, 1.0f));
+  app.add_option("--width", width, "image width")->check(CLI::Range(1, 16384));
+  app.add_option("--height", height, "image height")->check(CLI::Range(1, 16384));
+  auto* spp_opt = app.add_option("--spp", spp, "samples per pixel")->check(CLI::Range(1, 1 << 24));
+  auto* time_opt =
+      app.add_option("--time", time_budget, "render for this many seconds instead of --spp")
+          ->check(CLI::PositiveNumber);
+  spp_opt->excludes(time_opt);
+  app.add_option("--strategy", strategy, "mc (= is0_cv0) or is{0,1}_cv{0,1,2}")
+      ->check(
+          CLI::IsMember({"mc", "is0_cv0", "is0_cv1", "is0_cv2", "is1_cv0", "is1_cv1", "is1_cv2"}));
+  app.add_option("--estimator", estimator, "free-flight | ray-march | ray-cv")
+      ->check(CLI::IsMember({"free-flight", "ray-march", "ray-cv"}));
+  app.add_option("--step", settings.optical_step, "ray-march optical step")
+      ->check(CLI::Range(1e-3f, 10.0f));
+  app.add_option("--defensive", settings.defensive, "is1 mixture weight of phase sampling")
+      ->check(CLI::Range(0.0f, 1.0f));
+  app.add_option("--threshold", threshold, "refinement criterion T (mean record counter)")
+      ->check(CLI::Range(1.0, 1e12));
+  app.add_option("--max-depth", max_depth, "octree depth bound")->check(CLI::Range(0u, 12u));
+  app.add_option("--budget-mb", budget_mb, "cache memory budget in MiB")
+      ->check(CLI::PositiveNumber);
+  app.add_option("--seed", seed, "random seed");
+  app.add_option("--threads", threads, "render threads")->check(CLI::Range(1, 256));
+  app.add_option("--output", output, "PFM output");
+  app.add_option("--png", png, "tone-mapped sRGB PNG output");
+  app.add_flag("--quiet", quiet, "no progress bar");
+  CLI11_PARSE(app, argc, argv);
+  if (spp == 0 && time_budget == 0.0) spp = 16;
+
+  try {
+    render::testbed scene;
+    scene.albedo = albedo;
+    render::render_options opt;
+    opt.width = width;
+    opt.height = height;
+    opt.strategy = strategy;
+    opt.seed = seed;
+    opt.threads = threads;
+    if (!render::parse_estimator(estimator, settings.kind))
+      throw std::invalid_argument("bad --estimator");
+    opt.integrator = settings;
+    opt.cache.threshold = threshold;
+    opt.cache.max_depth = max_depth;
+    opt.cache.memory_budget = std::size_t(budget_mb * 1024.0 * 1024.0);
+    render::render_session session(scene, opt);
+    render::progress_bar bar(std::string(estimator) + " " + strategy, !quiet);
+    while (time_budget > 0.0 ? session.seconds() < time_budget : session.spp() < spp) {
+      session.run_pass();
+      const double f =
+          time_budget > 0.0 ? session.seconds() / time_budget : double(session.spp()) / spp;
+      bar.update(f > 1.0 ? 1.0 : f, "spp " + std::to_string(session.spp()));
+    }
+    bar.finish();
+    const render::image img = session.mean();
+    if (!output.empty()) render::write_pfm(img, output);
+    if (!png.empty()) render::write_png(img, png);
+
+    const auto& st = session.stats();
+    const double secs = session.seconds();
+    std::printf("scene testbed, albedo %.2f, %dx%d, estimator %s, strategy %s, threads %d\n",
+                albedo, width, height, estimator.c_str(), strategy.c_str(), threads);
+    std::printf(
+        "time %.3f s, %d spp, %.3g paths/s, %.3g vertices/s, %.2f vertices/path, max weight %.1f\n",
+        secs, session.spp(), double(st.paths) / secs, double(st.vertices) / secs,
+        double(st.vertices) / double(st.paths), double(st.max_weight));
+    if (session.uses_cache()) {
+      const auto cs = session.cache().stats();
+      std::printf(
+          "cache: depth %u, nodes %zu, leaves %zu, cells %llu, %.2f MB (%.1f B/cell), records "
+          "%llu, "
+          "splits %llu, refused depth/budget %llu/%llu, rejected %llu\n",
+          cs.depth, cs.nodes, cs.leaves, static_cast<unsigned long long>(cs.cells),
+          double(cs.bytes) / 1e6, double(cs.bytes) / double(cs.cells),
+          static_cast<unsigned long long>(cs.records), static_cast<unsigned long long>(cs.splits),
+          static_cast<unsigned long long>(cs.refused_depth),
+          static_cast<unsigned long long>(cs.refused_budget),
+          static_cast<unsigned long long>(cs.rejected_records));
+    }
+  } catch (const std::exception& e) {
+    std::fprintf(stderr, "smc-render: %s\n", e.what());
+    return 1;
+  }
+  return 0;
+}

@@ -1,0 +1,168 @@
+// A progressive render of the testbed: passes of one sample per pixel, over tiles on
+// std::threads, into per-pixel sums; the cache (if the strategy uses one) learns online.
+// Shared by smc-render, the Figure 3 study and the integrator tests.
+#pragma once
+
+#include "image.hpp"
+#include "integrator.hpp"
+#include "scene.hpp"
+
+#include <smc/estimator.hpp>
+#include <smc/random.hpp>
+
+#include <atomic>
+#include <chrono>
+#include <functional>
+#include <memory>
+#include <mutex>
+#include <stdexcept>
+#include <string>
+#include <thread>
+#include <vector>
+
+namespace render {
+
+struct render_options {
+  int width = 64, height = 64;
+  std::string strategy = "is1_cv2";
+  integrator_settings integrator;
+  smc::radiance_cache_config cache;  // bounds are set to the medium's box
+  std::uint64_t seed = 1;
+  int threads = 1;
+  int tile = 8;
+};
+
+// splitmix64: decorrelates (seed, pass) into a generator position.
+inline std::uint64_t mix64(std::uint64_t x) {
+  x += 0x9e3779b97f4a7c15ULL;
+  x = (x ^ (x >> 30)) * 0xbf58476d1ce4e5b9ULL;
+  x = (x ^ (x >> 27)) * 0x94d049bb133111ebULL;
+  return x ^ (x >> 31);
+}
+
+class render_session {
+ public:
+  render_session(const testbed& scene, const render_options& opt)
+      : scene_(scene),
+        opt_(opt),
+        camera_{opt.width, opt.height},
+        sums_(std::size_t(opt.width) * std::size_t(opt.height), glm::dvec3(0.0)),
+        squares_(sums_.size(), glm::dvec3(0.0)) {
+    if (opt.width <= 0 || opt.height <= 0)
+      throw std::invalid_argument("image size must be positive");
+    if (opt.threads < 1) throw std::invalid_argument("--threads must be >= 1");
+    smc::radiance_cache_config cfg = opt.cache;
+    cfg.bounds = scene.box;
+    cache_ = std::make_unique<smc::radiance_cache<glm::vec3>>(cfg);
+    const bool known = smc::dispatch_strategy(opt.strategy.c_str(), [&](auto strategy) {
+      using S = decltype(strategy);
+      uses_cache_ = S::uses_cache;
+      // one thread needs no lock; more share the immediately updated cache under one
+      auto integ = std::make_shared<integrator<S>>(scene_, *cache_, opt_.integrator,
+                                                   opt_.threads > 1 ? &lock_ : nullptr);
+      trace_ = [this, integ](const ray& r, smc::pcg32& rng, path_stats& st) {
+        smc::immediate_recorder<> rec(*cache_);
+        return integ->radiance(r, rng, rec, st);
+      };
+    });
+    if (!known) throw std::invalid_argument("unknown strategy '" + opt.strategy + "'");
+  }
+
+  // One pass: one sample per pixel, sample index spp(), pixels in tiles over the threads.
+  void run_pass() {
+    const auto start = std::chrono::steady_clock::now();
+    const int tiles_x = (opt_.width + opt_.tile - 1) / opt_.tile;
+    const int tiles = tiles_x * ((opt_.height + opt_.tile - 1) / opt_.tile);
+    std::atomic<int> next{0};
+    const std::uint64_t pass_seed = mix64(opt_.seed * 0x100000001b3ULL + std::uint64_t(spp_));
+    std::vector<path_stats> stats(std::size_t(opt_.threads));
+    std::vector<double> pass_sum(std::size_t(opt_.threads), 0.0);
+    auto work = [&](int thread) {
+      for (int t; (t = next.fetch_add(1)) < tiles;) {
+        const int x0 = (t % tiles_x) * opt_.tile, y0 = (t / tiles_x) * opt_.tile;
+        for (int y = y0; y < std::min(y0 + opt_.tile, opt_.height); ++y)
+          for (int x = x0; x < std::min(x0 + opt_.tile, opt_.width); ++x) {
+            const std::size_t pixel = std::size_t(y) * std::size_t(opt_.width) + std::size_t(x);
+            smc::pcg32 rng(pass_seed, pixel);  // per pixel and sample: reproducible
+            const ray r = camera_.generate(x, y, rng.next_float(), rng.next_float());
+            const glm::dvec3 L(trace_(r, rng, stats[std::size_t(thread)]));
+            sums_[pixel] += L;
+            squares_[pixel] += L * L;
+            pass_sum[std::size_t(thread)] += L.x + L.y + L.z;
+          }
+      }
+    };
+    // with one shared, immediately updated cache the order of work matters: one thread
+    // gives a reproducible image; more threads share the cache under a lock
+    if (opt_.threads == 1) {
+      work(0);
+    } else {
+      std::vector<std::thread> pool;
+      for (int i = 0; i < opt_.threads; ++i) pool.emplace_back(work, i);
+      for (auto& th : pool) th.join();
+    }
+    for (const auto& s : stats) stats_.merge(s);
+    double total = 0.0;
+    for (double v : pass_sum) total += v;
+    pass_means_.push_back(total / (3.0 * double(sums_.size())));
+    ++spp_;
+    seconds_ += std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+  }
+
+  int spp() const { return spp_; }
+  double seconds() const { return seconds_; }
+  const path_stats& stats() const { return stats_; }
+  // Mean over pixels and channels of each pass's samples. Every estimate is unbiased given
+  // the cache state before it, so these are martingale differences around the true image
+  // mean: uncorrelated, which lets a test estimate the variance of their average.
+  const std::vector<double>& pass_means() const { return pass_means_; }
+  bool uses_cache() const { return uses_cache_; }
+  const smc::radiance_cache<glm::vec3>& cache() const { return *cache_; }
+
+  // Per-pixel standard error of the mean, from the sample variance: meaningful when a pixel's
+  // samples are independent (plain MC), not for a learning cache.
+  image standard_error() const {
+    image img(opt_.width, opt_.height);
+    const double n = double(spp_);
+    for (std::size_t i = 0; i < sums_.size(); ++i) {
+      const glm::dvec3 m = sums_[i] / n;
+      const glm::dvec3 var =
+          glm::max(squares_[i] / n - m * m, glm::dvec3(0.0)) * (n / std::max(n - 1.0, 1.0));
+      img.pixels[i] = glm::vec3(glm::sqrt(var / n));
+    }
+    return img;
+  }
+
+  image mean() const {
+    image img(opt_.width, opt_.height);
+    for (std::size_t i = 0; i < sums_.size(); ++i)
+      img.pixels[i] = glm::vec3(sums_[i] / double(spp_ > 0 ? spp_ : 1));
+    return img;
+  }
+
+ private:
+  const testbed& scene_;
+  render_options opt_;
+  camera camera_;
+  std::unique_ptr<smc::radiance_cache<glm::vec3>> cache_;
+  std::mutex lock_;
+  std::function<glm::vec3(const ray&, smc::pcg32&, path_stats&)> trace_;
+  std::vector<glm::dvec3> sums_, squares_;
+  std::vector<double> pass_means_;
+  path_stats stats_;
+  bool uses_cache_ = false;
+  int spp_ = 0;
+  double seconds_ = 0.0;
+};
+
+// Mean squared difference over pixels and channels.
+inline double mean_squared_difference(const image& a, const image& b) {
+  double s = 0.0;
+  for (std::size_t i = 0; i < a.pixels.size(); ++i) {
+    const glm::dvec3 d = glm::dvec3(a.pixels[i]) - glm::dvec3(b.pixels[i]);
+    s += glm::dot(d, d);
+  }
+  return s / (3.0 * double(a.pixels.size()));
+}
+
+}  // namespace render

@@ -1,0 +1,202 @@
+// The reference integrator on the testbed (docs/scenes.md): the sanity facts, unbiasedness
+// of every estimator × strategy against a plain-MC reference, and reproducibility.
+#include "integrator.hpp"
+#include "renderer.hpp"
+
+#include "statistics.hpp"
+
+#include <catch2/catch.hpp>
+
+#include <cmath>
+#include <vector>
+
+using namespace render;
+
+namespace {
+
+const char* const kStrategies[] = {"mc", "is0_cv1", "is0_cv2", "is1_cv0", "is1_cv1", "is1_cv2"};
+const estimator_kind kEstimators[] = {estimator_kind::free_flight, estimator_kind::ray_march,
+                                      estimator_kind::ray_cv};
+
+render_options small(const char* strategy, estimator_kind kind, std::uint64_t seed, int size = 16) {
+  render_options o;
+  o.width = o.height = size;
+  o.strategy = strategy;
+  o.integrator.kind = kind;
+  o.cache.threshold = 32.0;  // refine within a small test render
+  o.seed = seed;
+  return o;
+}
+
+image render_spp(const testbed& scene, const render_options& o, int spp) {
+  render_session s(scene, o);
+  for (int i = 0; i < spp; ++i) s.run_pass();
+  return s.mean();
+}
+
+// The analytic α = 0 value of one camera ray: L_b(ω)·exp(-σ_t · chord).
+glm::vec3 chord_value(const testbed& scene, const ray& r) {
+  float t0, t1;
+  if (!scene.clip(r, t0, t1)) return scene.background(r.d);
+  return scene.background(r.d) * std::exp(-scene.sigma_t * (t1 - t0));
+}
+
+// Mean and standard error of the image mean from `runs` independent seeds × `spp` passes:
+// pass means are uncorrelated (martingale differences, see render_session::pass_means), so
+// their spread estimates the variance of the overall mean with runs·spp - 1 degrees of
+// freedom, pixel correlations through the cache included.
+struct seed_study {
+  double mean = 0.0, se = 0.0;
+  int dof = 0;
+};
+seed_study study(const testbed& scene, const char* strategy, estimator_kind kind, int runs, int spp,
+                 std::uint64_t seed0) {
+  std::vector<double> m;
+  for (int r = 0; r < runs; ++r) {
+    render_session s(scene, small(strategy, kind, seed0 + std::uint64_t(r)));
+    for (int i = 0; i < spp; ++i) s.run_pass();
+    m.insert(m.end(), s.pass_means().begin(), s.pass_means().end());
+  }
+  seed_study s;
+  const double n = double(m.size());
+  for (double v : m) s.mean += v / n;
+  double var = 0.0;
+  for (double v : m) var += (v - s.mean) * (v - s.mean);
+  s.se = std::sqrt(var / (n * (n - 1.0)));
+  s.dof = int(m.size()) - 1;
+  return s;
+}
+
+}  // namespace
+
+TEST_CASE("albedo 0: every estimate is the analytic chord formula", "[render]") {
+  testbed scene;
+  scene.albedo = 0.0f;
+  const camera cam{16, 16};
+  for (estimator_kind kind : {estimator_kind::ray_march, estimator_kind::ray_cv}) {
+    for (const char* strategy : kStrategies) {
+      // per ray: the deterministic estimators give T·L_b exactly
+      smc::radiance_cache_config cfg;
+      cfg.bounds = scene.box;
+      smc::radiance_cache<glm::vec3> cache(cfg);
+      integrator_settings set;
+      set.kind = kind;
+      smc::pcg32 rng(1, 2);
+      path_stats st;
+      float worst = 0.0f;
+      smc::dispatch_strategy(strategy, [&](auto s) {
+        const integrator<decltype(s)> integ(scene, cache, set, nullptr);
+        smc::immediate_recorder<> rec(cache);
+        for (int i = 0; i < 2000; ++i) {
+          const ray r = cam.generate(int(rng.next_uint() % 16), int(rng.next_uint() % 16),
+                                     rng.next_float(), rng.next_float());
+          const glm::vec3 L = integ.radiance(r, rng, rec, st);
+          worst = std::max(worst, glm::length(L - chord_value(scene, r)));
+        }
+      });
+      INFO(estimator_name(kind) << " " << strategy);
+      CHECK(worst <= 1e-5f);
+    }
+  }
+  // free flight is a binary estimate (escape: L_b, else 0): per-pixel z-test against the
+  // pixel's analytic value, integrated over the footprint on a 16 × 16 sub-pixel grid
+  const int spp = 400;
+  const image img = render_spp(scene, small("mc", estimator_kind::free_flight, 3), spp);
+  double worst_z = 0.0;
+  for (int y = 0; y < 16; ++y)
+    for (int x = 0; x < 16; ++x) {
+      glm::dvec3 exact(0.0), second(0.0);
+      for (int b = 0; b < 16; ++b)
+        for (int a = 0; a < 16; ++a) {
+          const ray r = cam.generate(x, y, (float(a) + 0.5f) / 16.0f, (float(b) + 0.5f) / 16.0f);
+          float t0, t1;
+          const double T =
+              scene.clip(r, t0, t1) ? std::exp(-double(scene.sigma_t) * double(t1 - t0)) : 1.0;
+          exact += glm::dvec3(scene.background(r.d)) * (T / 256.0);
+          second +=
+              glm::dvec3(scene.background(r.d)) * glm::dvec3(scene.background(r.d)) * (T / 256.0);
+        }
+      const double var = second.z - exact.z * exact.z;  // blue: the largest channel
+      const double z = (double(img.at(x, y).z) - exact.z) / std::sqrt(std::max(var, 1e-12) / spp);
+      worst_z = std::max(worst_z, std::abs(z));
+    }
+  // 256 pixels: per-pixel threshold at 1e-8/256 two-sided
+  CHECK(worst_z <= 6.6);
+}
+
+TEST_CASE("albedo 1 with a constant background: energy is conserved", "[render]") {
+  const glm::vec3 c(0.5f, 0.7f, 0.9f);
+  const testbed scene = testbed::constant_background(1.0f, c);
+  // plain MC with free flight and with marching: every pixel is exactly c (up to rounding)
+  for (estimator_kind kind : {estimator_kind::free_flight, estimator_kind::ray_march}) {
+    const image img = render_spp(scene, small("mc", kind, 5), 8);
+    float worst = 0.0f;
+    for (const auto& p : img.pixels) worst = std::max(worst, glm::length(p - c));
+    INFO(estimator_name(kind));
+    CHECK(worst <= 1e-4f);
+  }
+  // the others are exact in expectation only (learning transients: unvisited cells start at 0;
+  // ray-cv: Russian roulette): z-test on the image mean over independent seeds, and a bound on
+  // the worst pixel error at 16 spp, measured once (seed 7: at most 0.24 for free flight and
+  // marching, 1.15 for ray-cv, whose roulette alone moves a pixel by up to c) with a margin
+  for (estimator_kind kind : kEstimators)
+    for (const char* strategy : kStrategies) {
+      const seed_study s = study(scene, strategy, kind, 4, 32, 100);
+      const double exact = (c.x + c.y + c.z) / 3.0;
+      // float rounding of the image mean: 1e-6 (plain MC is exact up to it, with se ≈ 0)
+      const double t = (s.mean - exact) / std::sqrt(s.se * s.se + 1e-12);
+      INFO(estimator_name(kind) << " " << strategy << " mean " << s.mean << " se " << s.se);
+      CHECK(smc_test::student_t_two_sided(t, s.dof) >= smc_test::test_alpha);
+      const image img = render_spp(scene, small(strategy, kind, 7), 16);
+      float worst = 0.0f;
+      for (const auto& p : img.pixels)
+        worst = std::max(worst, glm::length(p - c) / std::sqrt(3.0f));
+      CHECK(worst <= (kind == estimator_kind::ray_cv ? 2.5f : 0.6f));
+    }
+}
+
+TEST_CASE("every estimator x strategy is unbiased against the reference", "[render]") {
+  testbed scene;
+  scene.albedo = 0.8f;
+  // reference: plain free-flight MC, many independent runs
+  const seed_study ref = study(scene, "mc", estimator_kind::free_flight, 8, 128, 1000);
+  for (estimator_kind kind : kEstimators)
+    for (const char* strategy : kStrategies) {
+      const seed_study s = study(scene, strategy, kind, 4, 48, 2000);
+      const double se = std::sqrt(s.se * s.se + ref.se * ref.se);
+      const double t = (s.mean - ref.mean) / se;
+      INFO(estimator_name(kind) << " " << strategy << " mean " << s.mean << " ref " << ref.mean
+                                << " se " << se);
+      CHECK(smc_test::student_t_two_sided(t, s.dof) >= smc_test::test_alpha);
+    }
+}
+
+TEST_CASE("one thread and a fixed seed give the same image twice", "[render]") {
+  testbed scene;
+  for (estimator_kind kind : kEstimators) {
+    const image a = render_spp(scene, small("is1_cv2", kind, 42), 8);
+    const image b = render_spp(scene, small("is1_cv2", kind, 42), 8);
+    const image c = render_spp(scene, small("is1_cv2", kind, 43), 8);
+    bool same = true, differs = false;
+    for (std::size_t i = 0; i < a.pixels.size(); ++i) {
+      same &= a.pixels[i] == b.pixels[i];
+      differs |= a.pixels[i] != c.pixels[i];
+    }
+    CHECK(same);
+    CHECK(differs);
+  }
+}
+
+TEST_CASE("PFM files round-trip", "[render]") {
+  image img(5, 3);
+  for (int y = 0; y < 3; ++y)
+    for (int x = 0; x < 5; ++x) img.at(x, y) = glm::vec3(float(x), float(y), -1.5f * float(x * y));
+  const std::string path = "test_render_roundtrip.pfm";
+  write_pfm(img, path);
+  const image back = read_pfm(path);
+  REQUIRE(back.width == 5);
+  REQUIRE(back.height == 3);
+  for (std::size_t i = 0; i < img.pixels.size(); ++i) CHECK(back.pixels[i] == img.pixels[i]);
+  std::remove(path.c_str());
+  CHECK_THROWS_AS(read_pfm("does-not-exist.pfm"), std::runtime_error);
+}
