@@ -16,6 +16,7 @@ set(SMC_TESTS
   test_phase
   test_radiance_cache
   test_estimator
+  test_recorder
 )
 foreach(name IN LISTS SMC_TESTS)
   add_executable(${name} ${name}.cpp)

@@ -28,6 +28,12 @@
 #define SMC_TEST_COUNTS_ALLOCATIONS 1
 #endif
 
+// g++ sees our operator delete (free) inlined against library allocations and warns; the
+// pair is consistent (our new is malloc).
+#if defined(__GNUC__) && !defined(__clang__)
+#pragma GCC diagnostic ignored "-Wmismatched-new-delete"
+#endif
+
 static std::atomic<std::uint64_t> g_allocations{0};
 #if SMC_TEST_COUNTS_ALLOCATIONS
 void* operator new(std::size_t n) {
@@ -95,18 +101,21 @@ const glm::dvec3 kChannelWeights(1.0, 2.0, 3.0);  // a weighted sum also catches
 template <typename Strategy, typename Phase>
 batch_stat run_inscatter(field_kind f, const Phase& phase, const glm::vec3& wo, int n,
                          std::uint64_t seed, float defensive, const glm::dvec3& exact,
-                         float noise = 1.0f, bool fixed_point = false) {
+                         float noise = 1.0f, bool fixed_point = false, int stage = 0) {
   radiance_cache<glm::vec3> cache(test_config());
   const inscatter_estimator<Strategy> est(cache, defensive);
   immediate_recorder<> rec(cache);
+  std::vector<staged_recorder<glm::vec3>> staged(1);  // stage > 0: merge every `stage` estimates
   pcg32 rng(seed, 11);
   batch_stat stat(n);
   for (int i = 0; i < n; ++i) {
+    if (stage > 0) staged[0].begin_path(std::uint64_t(i));
     const glm::vec3 x = fixed_point ? glm::vec3(0.1f, 0.2f, 0.3f) : random_point(rng);
     const auto s = est.begin(x, wo, phase, {rng.next_float(), rng.next_float()});
     const glm::vec3 L =
         smc_test::field(f, s.direction()) * (1.0f + noise * (2.0f * rng.next_float() - 1.0f));
-    const glm::vec3 v = est.finish(s, L, rec);
+    const glm::vec3 v = stage > 0 ? est.finish(s, L, staged[0]) : est.finish(s, L, rec);
+    if (stage > 0 && (i + 1) % stage == 0) merge_stage(cache, staged);
     stat.add(glm::dot(glm::dvec3(v) - exact, kChannelWeights));
   }
   return stat;
@@ -118,9 +127,10 @@ void check_inscatter_unbiased(std::uint64_t seed) {
   const isotropic_phase iso;
   const henyey_greenstein fwd(0.3f), back(-0.3f);
   for (field_kind f : {field_kind::smooth, field_kind::lobe, field_kind::hemisphere}) {
-    auto check = [&](const auto& phase, const char* phase_name, float defensive) {
+    auto check = [&](const auto& phase, const char* phase_name, float defensive, int stage = 0) {
       const glm::dvec3 exact = smc_test::exact_integral(f, phase, wo);
-      const auto stat = run_inscatter<Strategy>(f, phase, wo, 100000, seed++, defensive, exact);
+      const auto stat = run_inscatter<Strategy>(f, phase, wo, 100000, seed++, defensive, exact,
+                                                1.0f, false, stage);
       INFO(Strategy::name() << " " << smc_test::field_name(f) << " " << phase_name << " eps "
                             << defensive << ": bias " << stat.mean() << " se "
                             << stat.standard_error());
@@ -130,6 +140,7 @@ void check_inscatter_unbiased(std::uint64_t seed) {
     check(fwd, "HG +0.3", 0.0f);
     check(back, "HG -0.3", 0.0f);
     if (Strategy::importance_sampling) check(fwd, "HG +0.3", 0.1f);
+    check(fwd, "HG +0.3 staged (stages of 1000)", 0.0f, 1000);
   }
 }
 

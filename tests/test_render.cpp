@@ -8,6 +8,7 @@
 #include <catch2/catch.hpp>
 
 #include <cmath>
+#include <memory>
 #include <vector>
 
 using namespace render;
@@ -18,8 +19,10 @@ const char* const kStrategies[] = {"mc", "is0_cv1", "is0_cv2", "is1_cv0", "is1_c
 const estimator_kind kEstimators[] = {estimator_kind::free_flight, estimator_kind::ray_march,
                                       estimator_kind::ray_cv};
 
-render_options small(const char* strategy, estimator_kind kind, std::uint64_t seed, int size = 16) {
+render_options small(const char* strategy, estimator_kind kind, std::uint64_t seed, int size = 16,
+                     learning_mode learning = learning_mode::staged) {
   render_options o;
+  o.learning = learning;
   o.width = o.height = size;
   o.strategy = strategy;
   o.integrator.kind = kind;
@@ -50,10 +53,10 @@ struct seed_study {
   int dof = 0;
 };
 seed_study study(const testbed& scene, const char* strategy, estimator_kind kind, int runs, int spp,
-                 std::uint64_t seed0) {
+                 std::uint64_t seed0, learning_mode learning = learning_mode::staged) {
   std::vector<double> m;
   for (int r = 0; r < runs; ++r) {
-    render_session s(scene, small(strategy, kind, seed0 + std::uint64_t(r)));
+    render_session s(scene, small(strategy, kind, seed0 + std::uint64_t(r), 16, learning));
     for (int i = 0; i < spp; ++i) s.run_pass();
     m.insert(m.end(), s.pass_means().begin(), s.pass_means().end());
   }
@@ -85,7 +88,7 @@ TEST_CASE("albedo 0: every estimate is the analytic chord formula", "[render]") 
       path_stats st;
       float worst = 0.0f;
       smc::dispatch_strategy(strategy, [&](auto s) {
-        const integrator<decltype(s)> integ(scene, cache, set, nullptr);
+        const integrator<decltype(s)> integ(scene, cache, set);
         smc::immediate_recorder<> rec(cache);
         for (int i = 0; i < 2000; ++i) {
           const ray r = cam.generate(int(rng.next_uint() % 16), int(rng.next_uint() % 16),
@@ -160,23 +163,25 @@ TEST_CASE("every estimator x strategy is unbiased against the reference", "[rend
   scene.albedo = 0.8f;
   // reference: plain free-flight MC, many independent runs
   const seed_study ref = study(scene, "mc", estimator_kind::free_flight, 8, 128, 1000);
-  for (estimator_kind kind : kEstimators)
-    for (const char* strategy : kStrategies) {
-      const seed_study s = study(scene, strategy, kind, 4, 48, 2000);
-      const double se = std::sqrt(s.se * s.se + ref.se * ref.se);
-      const double t = (s.mean - ref.mean) / se;
-      INFO(estimator_name(kind) << " " << strategy << " mean " << s.mean << " ref " << ref.mean
-                                << " se " << se);
-      CHECK(smc_test::student_t_two_sided(t, s.dof) >= smc_test::test_alpha);
-    }
+  for (learning_mode learning : {learning_mode::staged, learning_mode::immediate})
+    for (estimator_kind kind : kEstimators)
+      for (const char* strategy : kStrategies) {
+        const seed_study s = study(scene, strategy, kind, 4, 48, 2000, learning);
+        const double se = std::sqrt(s.se * s.se + ref.se * ref.se);
+        const double t = (s.mean - ref.mean) / se;
+        INFO(estimator_name(kind) << " " << strategy
+                                  << (learning == learning_mode::staged ? " staged" : " immediate")
+                                  << " mean " << s.mean << " ref " << ref.mean << " se " << se);
+        CHECK(smc_test::student_t_two_sided(t, s.dof) >= smc_test::test_alpha);
+      }
 }
 
 TEST_CASE("one thread and a fixed seed give the same image twice", "[render]") {
   testbed scene;
   for (estimator_kind kind : kEstimators) {
-    const image a = render_spp(scene, small("is1_cv2", kind, 42), 8);
-    const image b = render_spp(scene, small("is1_cv2", kind, 42), 8);
-    const image c = render_spp(scene, small("is1_cv2", kind, 43), 8);
+    const image a = render_spp(scene, small("is1_cv2", kind, 42, 16, learning_mode::immediate), 8);
+    const image b = render_spp(scene, small("is1_cv2", kind, 42, 16, learning_mode::immediate), 8);
+    const image c = render_spp(scene, small("is1_cv2", kind, 43, 16, learning_mode::immediate), 8);
     bool same = true, differs = false;
     for (std::size_t i = 0; i < a.pixels.size(); ++i) {
       same &= a.pixels[i] == b.pixels[i];
@@ -199,4 +204,56 @@ TEST_CASE("PFM files round-trip", "[render]") {
   for (std::size_t i = 0; i < img.pixels.size(); ++i) CHECK(back.pixels[i] == img.pixels[i]);
   std::remove(path.c_str());
   CHECK_THROWS_AS(read_pfm("does-not-exist.pfm"), std::runtime_error);
+}
+
+TEST_CASE("staged learning: bit-identical images and caches for 1 and 2 threads", "[render]") {
+  testbed scene;
+  for (estimator_kind kind : kEstimators) {
+    auto run = [&](int threads, int stage_spp) {
+      render_options o = small("is1_cv2", kind, 5, 32);
+      o.threads = threads;
+      o.stage_spp = stage_spp;
+      o.cache.threshold = 16.0;  // refine during the test
+      auto s = std::make_unique<render_session>(scene, o);
+      for (int i = 0; i < 12; ++i) s->run_pass();
+      return s;
+    };
+    const auto one = run(1, 1), two = run(2, 1), again = run(2, 1), staged4 = run(2, 4);
+    const image a = one->mean(), b = two->mean(), c = again->mean(), d = staged4->mean();
+    bool ab = true, bc = true, ad = true;
+    for (std::size_t i = 0; i < a.pixels.size(); ++i) {
+      ab &= a.pixels[i] == b.pixels[i];
+      bc &= b.pixels[i] == c.pixels[i];
+      ad &= a.pixels[i] == d.pixels[i];
+    }
+    INFO(estimator_name(kind));
+    CHECK(ab);
+    CHECK(bc);
+    CHECK_FALSE(ad);  // a different stage size is a different (equally valid) estimator
+    const auto sa = one->cache().stats(), sb = two->cache().stats();
+    CHECK(sa.splits > 0);
+    CHECK(sa.nodes == sb.nodes);
+    CHECK(sa.cells == sb.cells);
+    CHECK(sa.records == sb.records);
+    CHECK(sa.bytes == sb.bytes);
+    CHECK(one->stats().vertices == two->stats().vertices);
+    CHECK(one->stats().max_weight == two->stats().max_weight);
+    // the caches themselves: every leaf's mean, counters and PDF total agree
+    bool same_cache = true;
+    one->cache().tree().for_each_leaf(
+        [&](std::uint32_t n, const smc::directional_cache<glm::vec3>& leaf) {
+          const auto& other = two->cache().leaf(n);
+          same_cache &= other.shape() == leaf.shape() && other.mean() == leaf.mean() &&
+                        other.counter_sum() == leaf.counter_sum() &&
+                        other.pdf_coefficients().total() == leaf.pdf_coefficients().total();
+        });
+    CHECK(same_cache);
+  }
+}
+
+TEST_CASE("immediate learning refuses more than one thread", "[render]") {
+  testbed scene;
+  render_options o = small("is1_cv2", estimator_kind::free_flight, 1, 16, learning_mode::immediate);
+  o.threads = 2;
+  CHECK_THROWS_WITH(render_session(scene, o), Catch::Contains("single-threaded"));
 }

@@ -22,7 +22,6 @@
 #include <algorithm>
 #include <cmath>
 #include <cstdint>
-#include <mutex>
 #include <string>
 
 namespace render {
@@ -65,72 +64,38 @@ struct path_stats {
   }
 };
 
-// Serialises cache access when several threads share one immediately-updated cache: begin()
-// and the record each take the lock; tracing runs unlocked. (Staged learning removes it.)
-template <typename Recorder>
-struct guarded_recorder {
-  Recorder* inner;
-  std::mutex* lock;
-  template <smc::cv_order O, typename R>
-  void record(const R& r) {
-    if (lock) {
-      std::lock_guard<std::mutex> g(*lock);
-      inner->template record<O>(r);
-    } else {
-      inner->template record<O>(r);
-    }
-  }
-  void reject() {
-    if (lock) {
-      std::lock_guard<std::mutex> g(*lock);
-      inner->reject();
-    } else {
-      inner->reject();
-    }
-  }
-};
-
 template <typename Strategy>
 class integrator {
  public:
   using cache_type = smc::radiance_cache<glm::vec3>;
 
-  integrator(const testbed& scene, const cache_type& cache, const integrator_settings& s,
-             std::mutex* lock)
+  // The cache is only read here; records go to the recorder passed to radiance(). With a
+  // staged recorder per thread any number of threads may call radiance() at once.
+  integrator(const testbed& scene, const cache_type& cache, const integrator_settings& s)
       : scene_(scene),
         cache_(cache),
         settings_(s),
-        lock_(Strategy::uses_cache ? lock : nullptr),
         inscatter_(cache, s.defensive),
         step_(cache, s.defensive) {}
 
   // Radiance arriving at r.o from direction r.d (i.e. along the ray, towards its origin).
   template <typename Recorder>
   glm::vec3 radiance(const ray& r, smc::pcg32& rng, Recorder& rec, path_stats& st) const {
-    guarded_recorder<Recorder> g{&rec, lock_};
     ++st.paths;
     switch (settings_.kind) {
       case estimator_kind::free_flight:
-        return free_flight(r, rng, g, st, 0);
+        return free_flight(r, rng, rec, st, 0);
       case estimator_kind::ray_march:
-        return march_ray(r, rng, g, st, 0);
+        return march_ray(r, rng, rec, st, 0);
       case estimator_kind::ray_cv:
       default:
-        return ray_cv(r, rng, g, st, 0);
+        return ray_cv(r, rng, rec, st, 0);
     }
   }
 
  private:
   static constexpr bool uses_cv = Strategy::control_variate != smc::cv_order::none;
 
-  template <typename F>
-  auto guarded(F&& f) const {
-    if (lock_) {
-      std::lock_guard<std::mutex> g(*lock_);
-      return f();
-    }
-    return f();
-  }
   float exp_sample(smc::pcg32& rng) const {
     return -std::log1p(-rng.next_float()) / scene_.sigma_t;
   }
@@ -145,8 +110,8 @@ class integrator {
   }
 
   // A: analog free flight; α·(G + (f - g)/p) at each collision.
-  template <typename G>
-  glm::vec3 free_flight(const ray& r, smc::pcg32& rng, G& rec, path_stats& st, int bounce) const {
+  template <typename Rec>
+  glm::vec3 free_flight(const ray& r, smc::pcg32& rng, Rec& rec, path_stats& st, int bounce) const {
     float t0, t1;
     if (!scene_.clip(r, t0, t1)) return scene_.background(r.d);
     const float t = t0 + exp_sample(rng);
@@ -154,7 +119,7 @@ class integrator {
     if (bounce >= settings_.max_bounces) return glm::vec3(0.0f);
     const glm::vec3 x = r.o + t * r.d;
     const glm::vec2 u{rng.next_float(), rng.next_float()};
-    const auto s = guarded([&] { return inscatter_.begin(x, -r.d, phase_, u); });
+    const auto s = inscatter_.begin(x, -r.d, phase_, u);
     note(st, s);
     const glm::vec3 L = free_flight({x, s.direction()}, rng, rec, st, bounce + 1);
     inscatter_.record(s, L, rec);
@@ -162,14 +127,14 @@ class integrator {
   }
 
   // B: stochastic ray marching, one step estimate per step, recursively along the ray.
-  template <typename G>
-  glm::vec3 march_ray(const ray& r, smc::pcg32& rng, G& rec, path_stats& st, int bounce) const {
+  template <typename Rec>
+  glm::vec3 march_ray(const ray& r, smc::pcg32& rng, Rec& rec, path_stats& st, int bounce) const {
     float t0, t1;
     if (!scene_.clip(r, t0, t1)) return scene_.background(r.d);
     return march(r, t0, t1, rng, rec, st, bounce);
   }
-  template <typename G>
-  glm::vec3 march(const ray& r, float t, float t1, smc::pcg32& rng, G& rec, path_stats& st,
+  template <typename Rec>
+  glm::vec3 march(const ray& r, float t, float t1, smc::pcg32& rng, Rec& rec, path_stats& st,
                   int bounce) const {
     if (!(t < t1)) return scene_.background(r.d);
     const float delta = settings_.optical_step / scene_.sigma_t;
@@ -178,7 +143,7 @@ class integrator {
     const float k_s = (1.0f - k_t) * scene_.albedo;
     const glm::vec3 x = r.o + (t + std::min(truncated_exp_sample(rng, 1.0f - k_t), len)) * r.d;
     const glm::vec3 u{rng.next_float(), rng.next_float(), rng.next_float()};
-    const auto s = guarded([&] { return step_.begin(x, r.d, k_t, k_s, phase_, u); });
+    const auto s = step_.begin(x, r.d, k_t, k_s, phase_, u);
     note(st, s);
     glm::vec3 L(0.0f);
     if (!s.scattered)
@@ -190,8 +155,8 @@ class integrator {
   }
 
   // C: the ray control variate with forced scattering.
-  template <typename G>
-  glm::vec3 ray_cv(const ray& r, smc::pcg32& rng, G& rec, path_stats& st, int bounce) const {
+  template <typename Rec>
+  glm::vec3 ray_cv(const ray& r, smc::pcg32& rng, Rec& rec, path_stats& st, int bounce) const {
     float t0, t1;
     if (!scene_.clip(r, t0, t1)) return scene_.background(r.d);
     const float sigma = scene_.sigma_t, alpha = scene_.albedo;
@@ -200,17 +165,16 @@ class integrator {
     const glm::vec3 x = r.o + t * r.d;
     const glm::vec2 u{rng.next_float(), rng.next_float()};
     glm::vec3 g_ray(0.0f);
-    const auto s = guarded([&] {
-      if constexpr (uses_cv) {  // G_ray = Σ mean_leaf·(e^{-σ(t_in - t0)} - e^{-σ(t_out - t0)})
-        float e_in = 1.0f;      // e^{-σ(t_in - t0)}, carried from one leaf to the next
-        cache_.for_each_leaf_along(r.o, r.d, t0, t1, [&](float, float b, std::uint32_t leaf) {
-          const float e_out = std::exp(-sigma * (b - t0));
-          g_ray += cache_.leaf(leaf).mean() * (e_in - e_out);
-          e_in = e_out;
-        });
-      }
-      return inscatter_.begin(x, -r.d, phase_, u);
-    });
+    if constexpr (uses_cv) {  // G_ray = Σ mean_leaf·(e^{-σ(t_in - t0)} - e^{-σ(t_out - t0)})
+      float e_in = 1.0f;      // e^{-σ(t_in - t0)}, carried from one leaf to the next
+      cache_.for_each_leaf_along(r.o, r.d, t0, t1, [&](float, float b, std::uint32_t leaf) {
+        const float e_out = std::exp(-sigma * (b - t0));
+        g_ray += cache_.leaf(leaf).mean() * (e_in - e_out);
+        e_in = e_out;
+      });
+    }
+    // same state as G_ray: no record reaches the cache between the two
+    const auto s = inscatter_.begin(x, -r.d, phase_, u);
     note(st, s);
     const glm::vec3 result = T * scene_.background(r.d) + alpha * g_ray;
     // Russian roulette on the residual (f - g)/p, not on L: the coin's variance then shrinks
@@ -225,7 +189,6 @@ class integrator {
   const testbed& scene_;
   const cache_type& cache_;
   integrator_settings settings_;
-  std::mutex* lock_;
   smc::isotropic_phase phase_;
   smc::inscatter_estimator<Strategy> inscatter_;
   smc::step_estimator<Strategy> step_;

@@ -22,6 +22,8 @@ int main(int argc, char** argv) {
   std::uint32_t max_depth = 8;
   render::integrator_settings settings;
   bool quiet = false;
+  std::string learning = "staged";
+  int stage_spp = 1;
   app.add_option("--scene", scene_name, "scene")->check(CLI::IsMember({"testbed"}));
   app.add_option("--albedo", albedo, "single-scattering albedo")->check(CLI::Range(0.0f, 1.0f));
   app.add_option("--width", width, "image width")->check(CLI::Range(1, 16384));
@@ -49,6 +51,11 @@ int main(int argc, char** argv) {
   app.add_option("--threads", threads, "render threads")->check(CLI::Range(1, 256));
   app.add_option("--output", output, "PFM output");
   app.add_option("--png", png, "tone-mapped sRGB PNG output");
+  app.add_option("--learning", learning,
+                 "staged (any thread count, reproducible) | immediate (paper-exact, 1 thread)")
+      ->check(CLI::IsMember({"staged", "immediate"}));
+  app.add_option("--stage-spp", stage_spp, "passes per learning stage")
+      ->check(CLI::Range(1, 1 << 20));
   app.add_flag("--quiet", quiet, "no progress bar");
   CLI11_PARSE(app, argc, argv);
   if (spp == 0 && time_budget == 0.0) spp = 16;
@@ -62,6 +69,9 @@ int main(int argc, char** argv) {
     opt.strategy = strategy;
     opt.seed = seed;
     opt.threads = threads;
+    opt.learning =
+        learning == "immediate" ? render::learning_mode::immediate : render::learning_mode::staged;
+    opt.stage_spp = stage_spp;
     if (!render::parse_estimator(estimator, settings.kind))
       throw std::invalid_argument("bad --estimator");
     opt.integrator = settings;

@@ -1,5 +1,8 @@
 // A progressive render of the testbed: passes of one sample per pixel, over tiles on
-// std::threads, into per-pixel sums; the cache (if the strategy uses one) learns online.
+// std::threads, into per-pixel sums; the cache (if the strategy uses one) learns online:
+//   staged (default): each thread buffers its records; after every stage_spp passes they are
+//     merged in key order (smc::merge_stage). Any thread count gives the same image.
+//   immediate: the paper's exact online updates, one thread.
 // Shared by smc-render, the Figure 3 study and the integrator tests.
 #pragma once
 
@@ -10,11 +13,11 @@
 #include <smc/estimator.hpp>
 #include <smc/random.hpp>
 
+#include <algorithm>
 #include <atomic>
 #include <chrono>
 #include <functional>
 #include <memory>
-#include <mutex>
 #include <stdexcept>
 #include <string>
 #include <thread>
@@ -22,8 +25,12 @@
 
 namespace render {
 
+enum class learning_mode { staged, immediate };
+
 struct render_options {
   int width = 64, height = 64;
+  learning_mode learning = learning_mode::staged;
+  int stage_spp = 1;  // passes per stage (staged learning)
   std::string strategy = "is1_cv2";
   integrator_settings integrator;
   smc::radiance_cache_config cache;  // bounds are set to the medium's box
@@ -51,17 +58,26 @@ class render_session {
     if (opt.width <= 0 || opt.height <= 0)
       throw std::invalid_argument("image size must be positive");
     if (opt.threads < 1) throw std::invalid_argument("--threads must be >= 1");
+    if (opt.stage_spp < 1) throw std::invalid_argument("--stage-spp must be >= 1");
+    if (opt.learning == learning_mode::immediate && opt.threads > 1)
+      throw std::invalid_argument(
+          "immediate learning is single-threaded; use staged learning for --threads > 1");
+    staged_.resize(std::size_t(opt.threads));
     smc::radiance_cache_config cfg = opt.cache;
     cfg.bounds = scene.box;
     cache_ = std::make_unique<smc::radiance_cache<glm::vec3>>(cfg);
     const bool known = smc::dispatch_strategy(opt.strategy.c_str(), [&](auto strategy) {
       using S = decltype(strategy);
       uses_cache_ = S::uses_cache;
-      // one thread needs no lock; more share the immediately updated cache under one
-      auto integ = std::make_shared<integrator<S>>(scene_, *cache_, opt_.integrator,
-                                                   opt_.threads > 1 ? &lock_ : nullptr);
-      trace_ = [this, integ](const ray& r, smc::pcg32& rng, path_stats& st) {
-        smc::immediate_recorder<> rec(*cache_);
+      auto integ = std::make_shared<integrator<S>>(scene_, *cache_, opt_.integrator);
+      trace_ = [this, integ](const ray& r, smc::pcg32& rng, path_stats& st, int thread,
+                             std::uint64_t key) {
+        if (opt_.learning == learning_mode::immediate) {
+          smc::immediate_recorder<> rec(*cache_);
+          return integ->radiance(r, rng, rec, st);
+        }
+        auto& rec = staged_[std::size_t(thread)];
+        rec.begin_path(key);
         return integ->radiance(r, rng, rec, st);
       };
     });
@@ -85,15 +101,14 @@ class render_session {
             const std::size_t pixel = std::size_t(y) * std::size_t(opt_.width) + std::size_t(x);
             smc::pcg32 rng(pass_seed, pixel);  // per pixel and sample: reproducible
             const ray r = camera_.generate(x, y, rng.next_float(), rng.next_float());
-            const glm::dvec3 L(trace_(r, rng, stats[std::size_t(thread)]));
+            const std::uint64_t key = std::uint64_t(spp_) * sums_.size() + pixel;
+            const glm::dvec3 L(trace_(r, rng, stats[std::size_t(thread)], thread, key));
             sums_[pixel] += L;
             squares_[pixel] += L * L;
             pass_sum[std::size_t(thread)] += L.x + L.y + L.z;
           }
       }
     };
-    // with one shared, immediately updated cache the order of work matters: one thread
-    // gives a reproducible image; more threads share the cache under a lock
     if (opt_.threads == 1) {
       work(0);
     } else {
@@ -106,8 +121,21 @@ class render_session {
     for (double v : pass_sum) total += v;
     pass_means_.push_back(total / (3.0 * double(sums_.size())));
     ++spp_;
+    if (opt_.learning == learning_mode::staged && spp_ % opt_.stage_spp == 0) end_stage();
     seconds_ += std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
   }
+
+  // The stage boundary: merge the threads' records into the cache (also call it before
+  // saving or inspecting a cache mid-stage).
+  void end_stage() {
+    std::size_t records = 0;
+    for (const auto& b : staged_) records += b.records().size();
+    peak_stage_records_ = std::max(peak_stage_records_, records);
+    if (uses_cache_) smc::merge_stage(*cache_, staged_, unsigned(opt_.threads));
+  }
+  // Most records buffered in one stage, and the bytes one takes.
+  std::size_t peak_stage_records() const { return peak_stage_records_; }
+  static constexpr std::size_t bytes_per_record() { return sizeof(smc::staged_record<glm::vec3>); }
 
   int spp() const { return spp_; }
   double seconds() const { return seconds_; }
@@ -145,8 +173,9 @@ class render_session {
   render_options opt_;
   camera camera_;
   std::unique_ptr<smc::radiance_cache<glm::vec3>> cache_;
-  std::mutex lock_;
-  std::function<glm::vec3(const ray&, smc::pcg32&, path_stats&)> trace_;
+  std::vector<smc::staged_recorder<glm::vec3>> staged_;
+  std::size_t peak_stage_records_ = 0;
+  std::function<glm::vec3(const ray&, smc::pcg32&, path_stats&, int, std::uint64_t)> trace_;
   std::vector<glm::dvec3> sums_, squares_;
   std::vector<double> pass_means_;
   path_stats stats_;

@@ -129,6 +129,20 @@ class radiance_cache {
   // Counts a record refused before it reached the cache (e.g. a non-finite L in finish()).
   void count_rejected() { ++rejected_; }
 
+  // Staged learning (recorder.hpp). apply_to_leaf adds one record to leaf n's cell without
+  // refining and without counting; records to different leaves may be applied concurrently.
+  // The caller then counts them with count_records() and calls refine_if_due() per leaf.
+  bool apply_to_leaf(index n, std::uint32_t cell, const Spectrum& L, const Spectrum& g) {
+    return tree_.payload(n).record_in_cell(cell, L, g);
+  }
+  void count_records(std::uint64_t accepted, std::uint64_t rejected) {
+    records_ += accepted;
+    rejected_ += rejected;
+  }
+  void refine_if_due(index n) {
+    if (n < tree_.node_count() && tree_.is_leaf(n)) maybe_refine(n);
+  }
+
   radiance_cache_stats stats() const {
     radiance_cache_stats s;
     s.depth = tree_.max_depth();

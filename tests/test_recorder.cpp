@@ -1,0 +1,124 @@
+// Staged learning: lock-free concurrent queries during a stage, and a merge whose result does
+// not depend on how records were spread over threads or on the merge's own thread count.
+#include "smc/estimator.hpp"
+#include "smc/random.hpp"
+
+#include "fields.hpp"
+
+#include <catch2/catch.hpp>
+
+#include <functional>
+#include <limits>
+#include <thread>
+#include <vector>
+
+using namespace smc;
+
+namespace {
+radiance_cache_config config() {
+  radiance_cache_config c;
+  c.threshold = 16.0;
+  c.max_depth = 5;
+  return c;
+}
+
+// `stages` stages of `per_stage` paths, path k recorded by thread k % threads; the merge uses
+// merge_threads threads. Returns the final cache.
+radiance_cache<glm::vec3> learn(unsigned threads, unsigned merge_threads, int stages,
+                                int per_stage) {
+  radiance_cache<glm::vec3> cache(config());
+  const inscatter_estimator<is1_cv2> est(cache);
+  const isotropic_phase iso;
+  std::vector<staged_recorder<glm::vec3>> buffers(threads);
+  for (int stage = 0; stage < stages; ++stage) {
+    std::vector<std::thread> pool;
+    for (unsigned t = 0; t < threads; ++t)
+      pool.emplace_back([&, t] {
+        for (int k = int(t); k < per_stage; k += int(threads)) {
+          const std::uint64_t key =
+              std::uint64_t(stage) * std::uint64_t(per_stage) + std::uint64_t(k);
+          pcg32 rng(key, 3);  // per path: the same numbers whichever thread runs it
+          buffers[t].begin_path(key);
+          const glm::vec3 x =
+              glm::vec3(rng.next_float(), rng.next_float(), rng.next_float()) * 2.0f - 1.0f;
+          for (int depth = 0; depth < 2; ++depth) {  // two records per path
+            const auto s = est.begin(x, {0, 0, 1}, iso, {rng.next_float(), rng.next_float()});
+            est.finish(s, smc_test::field(smc_test::field_kind::lobe, s.direction()), buffers[t]);
+          }
+        }
+      });
+    for (auto& th : pool) th.join();
+    merge_stage(cache, buffers, merge_threads);
+  }
+  return cache;
+}
+
+bool same(const radiance_cache<glm::vec3>& a, const radiance_cache<glm::vec3>& b) {
+  if (a.stats().nodes != b.stats().nodes || a.stats().records != b.stats().records) return false;
+  bool eq = true;
+  a.tree().for_each_leaf([&](std::uint32_t n, const directional_cache<glm::vec3>& leaf) {
+    const auto& other = b.leaf(n);
+    if (!(other.shape() == leaf.shape())) {
+      eq = false;
+      return;
+    }
+    for (std::uint32_t k = 0; k < leaf.cells(); ++k)
+      eq &= other.coefficient(k) == leaf.coefficient(k) &&
+            other.pdf_coefficient(k) == leaf.pdf_coefficient(k) &&
+            other.counter(k) == leaf.counter(k);
+  });
+  return eq;
+}
+}  // namespace
+
+TEST_CASE("staged merge: identical caches for 1 and 2 threads (threads)", "[recorder]") {
+  const auto one = learn(1, 1, 6, 4000);
+  const auto two = learn(2, 2, 6, 4000);
+  const auto two_serial_merge = learn(2, 1, 6, 4000);
+  CHECK(one.stats().splits > 0);
+  CHECK(one.stats().records == 6u * 4000u * 2u);
+  CHECK(same(one, two));
+  CHECK(same(one, two_serial_merge));
+}
+
+TEST_CASE("a stage's queries see one immutable cache (threads)", "[recorder]") {
+  // Queries from two threads during a stage return exactly what one thread gets.
+  radiance_cache<glm::vec3> cache = learn(1, 1, 3, 4000);
+  const inscatter_estimator<is1_cv2> est(cache);
+  const isotropic_phase iso;
+  std::vector<float> a(20000), b(20000);
+  auto query = [&](std::vector<float>& out) {
+    for (std::size_t i = 0; i < out.size(); ++i) {
+      pcg32 rng(i, 9);
+      const glm::vec3 x =
+          glm::vec3(rng.next_float(), rng.next_float(), rng.next_float()) * 2.0f - 1.0f;
+      out[i] = est.begin(x, {0, 0, 1}, iso, {rng.next_float(), rng.next_float()}).pdf;
+    }
+  };
+  std::thread t1(query, std::ref(a)), t2(query, std::ref(b));
+  t1.join();
+  t2.join();
+  CHECK(a == b);
+}
+
+TEST_CASE("staged recorder buffers, counts rejections and clears", "[recorder]") {
+  radiance_cache<glm::vec3> cache(config());
+  const inscatter_estimator<is1_cv2> est(cache);
+  std::vector<staged_recorder<glm::vec3>> buffers(1);
+  const isotropic_phase iso;
+  buffers[0].begin_path(7);
+  const auto s = est.begin({0, 0, 0}, {0, 0, 1}, iso, {0.5f, 0.5f});
+  est.finish(s, glm::vec3(1.0f), buffers[0]);
+  est.finish(s, glm::vec3(std::numeric_limits<float>::quiet_NaN()), buffers[0]);
+  REQUIRE(buffers[0].records().size() == 1);
+  CHECK(buffers[0].records()[0].key == 7);
+  CHECK(buffers[0].records()[0].index == 0);
+  CHECK(cache.stats().records == 0);  // nothing reaches the cache before the stage ends
+  const auto summary = merge_stage(cache, buffers);
+  CHECK(summary.records == 1);
+  CHECK(summary.rejected == 1);
+  CHECK(cache.stats().records == 1);
+  CHECK(cache.stats().rejected_records == 1);
+  CHECK(buffers[0].records().empty());
+  CHECK(buffers[0].peak_records() == 1);
+}
