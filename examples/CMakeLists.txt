@@ -16,3 +16,6 @@ target_link_libraries(smc-demo PRIVATE smc_render_core CLI11::CLI11 smc_warnings
 # `cmake --workflow --preset demo` builds this target, which runs the demo (≈ 30 s).
 add_custom_target(run_demo COMMAND smc-demo --png ${CMAKE_BINARY_DIR}/demo.png USES_TERMINAL
   COMMENT "Running the smc demo: plain MC vs the SMC radiance cache at equal time")
+
+add_executable(smc-inspect inspect/inspect.cpp)
+target_link_libraries(smc-inspect PRIVATE smc_render_core CLI11::CLI11 smc_warnings)

@@ -17,6 +17,8 @@ set(SMC_TESTS
   test_radiance_cache
   test_estimator
   test_recorder
+  test_serialize
+  test_robustness
 )
 foreach(name IN LISTS SMC_TESTS)
   add_executable(${name} ${name}.cpp)

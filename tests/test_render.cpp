@@ -257,3 +257,32 @@ TEST_CASE("immediate learning refuses more than one thread", "[render]") {
   o.threads = 2;
   CHECK_THROWS_WITH(render_session(scene, o), Catch::Contains("single-threaded"));
 }
+
+TEST_CASE("a tiny memory budget stops refinement and the render stays unbiased", "[render]") {
+  testbed scene;
+  scene.albedo = 0.8f;
+  const seed_study ref = study(scene, "mc", estimator_kind::free_flight, 8, 128, 1000);
+  std::vector<double> m;
+  std::size_t worst_bytes = 0;
+  std::uint64_t refused = 0;
+  const std::size_t budget = 48 * 1024;
+  for (int r = 0; r < 4; ++r) {
+    render_options o = small("is1_cv2", estimator_kind::ray_cv, 3000 + std::uint64_t(r));
+    o.cache.threshold = 8.0;
+    o.cache.memory_budget = budget;
+    render_session s(scene, o);
+    for (int i = 0; i < 48; ++i) s.run_pass();
+    worst_bytes = std::max(worst_bytes, s.cache().stats().bytes);
+    refused += s.cache().stats().refused_budget;
+    m.insert(m.end(), s.pass_means().begin(), s.pass_means().end());
+  }
+  double mean = 0.0, var = 0.0;
+  for (double v : m) mean += v / double(m.size());
+  for (double v : m) var += (v - mean) * (v - mean);
+  const double se = std::sqrt(var / (double(m.size()) * double(m.size() - 1)) + ref.se * ref.se);
+  INFO("mean " << mean << " ref " << ref.mean << " se " << se << " bytes " << worst_bytes);
+  CHECK(refused > 0);
+  CHECK(worst_bytes <= budget);
+  CHECK(smc_test::student_t_two_sided((mean - ref.mean) / se, double(m.size() - 1)) >=
+        smc_test::test_alpha);
+}

@@ -22,7 +22,7 @@ int main(int argc, char** argv) {
   std::uint32_t max_depth = 8;
   render::integrator_settings settings;
   bool quiet = false;
-  std::string learning = "staged";
+  std::string learning = "staged", save_cache, load_cache;
   int stage_spp = 1;
   app.add_option("--scene", scene_name, "scene")->check(CLI::IsMember({"testbed"}));
   app.add_option("--albedo", albedo, "single-scattering albedo")->check(CLI::Range(0.0f, 1.0f));
@@ -56,6 +56,9 @@ int main(int argc, char** argv) {
       ->check(CLI::IsMember({"staged", "immediate"}));
   app.add_option("--stage-spp", stage_spp, "passes per learning stage")
       ->check(CLI::Range(1, 1 << 20));
+  app.add_option("--save-cache", save_cache, "save the learned cache at the end");
+  app.add_option("--load-cache", load_cache, "warm-start from a saved cache")
+      ->check(CLI::ExistingFile);
   app.add_flag("--quiet", quiet, "no progress bar");
   CLI11_PARSE(app, argc, argv);
   if (spp == 0 && time_budget == 0.0) spp = 16;
@@ -79,6 +82,7 @@ int main(int argc, char** argv) {
     opt.cache.max_depth = max_depth;
     opt.cache.memory_budget = std::size_t(budget_mb * 1024.0 * 1024.0);
     render::render_session session(scene, opt);
+    if (!load_cache.empty()) session.load_cache(load_cache);
     render::progress_bar bar(std::string(estimator) + " " + strategy, !quiet);
     while (time_budget > 0.0 ? session.seconds() < time_budget : session.spp() < spp) {
       session.run_pass();
@@ -89,6 +93,7 @@ int main(int argc, char** argv) {
     bar.finish();
     const render::image img = session.mean();
     if (!output.empty()) render::write_pfm(img, output);
+    if (!save_cache.empty()) session.save_cache(save_cache);
     if (!png.empty()) render::write_png(img, png);
 
     const auto& st = session.stats();

@@ -12,10 +12,12 @@
 
 #include <smc/estimator.hpp>
 #include <smc/random.hpp>
+#include <smc/serialize.hpp>
 
 #include <algorithm>
 #include <atomic>
 #include <chrono>
+#include <fstream>
 #include <functional>
 #include <memory>
 #include <stdexcept>
@@ -136,6 +138,23 @@ class render_session {
   // Most records buffered in one stage, and the bytes one takes.
   std::size_t peak_stage_records() const { return peak_stage_records_; }
   static constexpr std::size_t bytes_per_record() { return sizeof(smc::staged_record<glm::vec3>); }
+
+  // Warm start: replaces the (still empty) cache by one saved earlier for the same scene.
+  void load_cache(const std::string& path, std::size_t memory_limit = std::size_t(4) << 30) {
+    std::ifstream in(path, std::ios::binary);
+    if (!in) throw std::runtime_error("cannot read " + path);
+    auto loaded = smc::load<glm::vec3>(in, memory_limit);
+    const auto& b = loaded.config().bounds;
+    if (b.lower != scene_.box.lower || b.upper != scene_.box.upper)
+      throw std::runtime_error(path + ": the cache's bounds differ from the scene's medium");
+    *cache_ = std::move(loaded);
+  }
+  void save_cache(const std::string& path) {
+    end_stage();
+    std::ofstream out(path, std::ios::binary);
+    if (!out) throw std::runtime_error("cannot write " + path);
+    smc::save(*cache_, out);
+  }
 
   int spp() const { return spp_; }
   double seconds() const { return seconds_; }

@@ -45,6 +45,13 @@ inline glm::vec2 direction_to_st(const glm::vec3& w) {
   return {s, t};
 }
 
+// A unit vector along w; a zero or non-finite w becomes +z (documented in robustness.md).
+inline glm::vec3 safe_normalize(const glm::vec3& w) {
+  const float len2 = glm::dot(w, w);
+  if (!(len2 > 0.0f) || !std::isfinite(len2)) return {0.0f, 0.0f, 1.0f};
+  return w / std::sqrt(len2);
+}
+
 // (s, t) → unit direction. sin θ = 2·sqrt(t(1 - t)) is exact at both poles.
 inline glm::vec3 st_to_direction(const glm::vec2& st) {
   const float cos_theta = 1.0f - 2.0f * st.y;

@@ -32,6 +32,7 @@
 #include <cassert>
 #include <cstdint>
 #include <limits>
+#include <stdexcept>
 #include <vector>
 
 namespace smc {
@@ -65,6 +66,32 @@ class directional_cache {
     counters_.assign(shape.cells(), 0);
     counter_sum_ = 0;
     zero_q_cells_ = shape.cells();
+  }
+
+  // A cache from stored cells (serialize.hpp): row-major c, q and C of shape.cells() each.
+  // Throws std::invalid_argument on a size mismatch, a non-finite value or a negative q.
+  static directional_cache from_cells(grid_shape shape, const std::vector<Spectrum>& c,
+                                      const std::vector<scalar>& q,
+                                      const std::vector<counter_type>& counts, bool force_uniform) {
+    if (shape.width == 0 || shape.height == 0 || c.size() != shape.cells() ||
+        q.size() != shape.cells() || counts.size() != shape.cells())
+      throw std::invalid_argument("smc::directional_cache: cell arrays do not match the shape");
+    directional_cache d(shape);
+    for (std::uint32_t k = 0; k < shape.cells(); ++k) {
+      if (!is_finite(c[k]) || !std::isfinite(q[k]) || !(q[k] >= scalar(0)) ||
+          !(q[k] <= max_pdf_coefficient))
+        throw std::invalid_argument(
+            "smc::directional_cache: a stored cell is non-finite or has q < 0");
+      d.grid_.set(k, c[k]);
+      d.counters_[k] = counts[k];
+      d.counter_sum_ += counts[k];
+    }
+    d.grid_.rebuild_sums();
+    d.tree_.assign(q);
+    d.zero_q_cells_ = 0;
+    for (std::uint32_t k = 0; k < shape.cells(); ++k) d.zero_q_cells_ += !(q[k] > scalar(0));
+    d.force_uniform_ = force_uniform;
+    return d;
   }
 
   grid_shape shape() const { return grid_.shape(); }

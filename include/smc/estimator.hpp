@@ -19,6 +19,9 @@
 //
 // A non-finite L passed to finish() is not recorded; it is counted through recorder.reject(),
 // and finish() returns the snapshot's G (the estimate with a zero residual: finite, 0 for cv0).
+//
+// Hardening: a huge finite L whose estimate overflows float saturates at ±(largest float)
+// per channel; ω_o and the step's ray direction are normalised, zero or NaN ones become +z.
 #pragma once
 
 #include "smc/phase.hpp"
@@ -111,8 +114,9 @@ class inscatter_estimator {
 
   // Fig. 2, first half: locate the leaf, draw ω_i, read G and g̃(ω_i) from that one state.
   template <typename Phase>
-  sample begin(const glm::vec3& x, const glm::vec3& wo, const Phase& phase,
+  sample begin(const glm::vec3& x, const glm::vec3& wo_in, const Phase& phase,
                const glm::vec2& u) const {
+    const glm::vec3 wo = safe_normalize(wo_in);  // non-unit is fine; zero or NaN → +z
     if constexpr (!Strategy::uses_cache) {
       const phase_sample ps = phase.sample(wo, u);
       const Spectrum zero = spectrum_traits<Spectrum>::zero();
@@ -146,7 +150,8 @@ class inscatter_estimator {
   // another (e.g. Russian roulette: estimate with L/q, learn from L).
   Spectrum value(const sample& s, const Spectrum& L) const {
     if (!is_finite(L)) return s.G;
-    return s.G + (L * s.phase - s.g_radiance * inv_four_pi) / s.pdf;
+    // a huge finite L can overflow float arithmetic: saturate rather than return Inf
+    return finite_or(Spectrum(s.G + (L * s.phase - s.g_radiance * inv_four_pi) / s.pdf), s.G);
   }
   template <typename Recorder>
   void record(const sample& s, const Spectrum& L, Recorder& rec) const {
@@ -201,9 +206,10 @@ class step_estimator {
   // One step at x of a ray travelling along `dir` (unit). u.x picks the branch (and the
   // mixture component), (u.y, u.z) the direction.
   template <typename Phase>
-  sample begin(const glm::vec3& x, const glm::vec3& dir, float k_t, float k_s, const Phase& phase,
-               const glm::vec3& u) const {
+  sample begin(const glm::vec3& x, const glm::vec3& dir_in, float k_t, float k_s,
+               const Phase& phase, const glm::vec3& u) const {
     assert(k_t >= 0.0f && k_s >= 0.0f);
+    const glm::vec3 dir = safe_normalize(dir_in);
     const glm::vec3 wo = -dir;
     const Spectrum zero = spectrum_traits<Spectrum>::zero();
     const float sum = k_t + k_s;
@@ -280,8 +286,10 @@ class step_estimator {
   }
   Spectrum value(const sample& s, const Spectrum& L) const {
     if (!is_finite(L)) return s.G;
-    return s.G + (s.scattered ? (L * s.phase - s.g_radiance * inv_four_pi) * (s.k_s / s.pdf)
-                              : (L - s.g_radiance) * (s.k_t / s.pdf));
+    const Spectrum v =
+        s.G + (s.scattered ? (L * s.phase - s.g_radiance * inv_four_pi) * (s.k_s / s.pdf)
+                           : (L - s.g_radiance) * (s.k_t / s.pdf));
+    return finite_or(v, s.G);
   }
   template <typename Recorder>
   void record(const sample& s, const Spectrum& L, Recorder& rec) const {

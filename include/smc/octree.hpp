@@ -86,6 +86,58 @@ class octree {
     nodes_.push_back(node{});
     payloads_.push_back(std::move(root_payload));
   }
+  // An octree from stored arrays (serialize.hpp), validated: node 0 is the root; every
+  // internal node's 8 children are in range, consecutive, name it as parent and lie one level
+  // deeper; every node is reached from the root exactly once (no cycles, no orphans); leaves
+  // use each payload exactly once. Throws std::invalid_argument naming the first violation.
+  static octree from_parts(const aabb& bounds, std::vector<node> nodes,
+                           std::vector<Payload> payloads) {
+    if (!bounds.valid()) throw std::invalid_argument("smc::octree: invalid bounds");
+    if (nodes.empty() || nodes.size() > 0xffffffffu || (nodes.size() - 1) % 8 != 0)
+      throw std::invalid_argument("smc::octree: node count must be 8k + 1");
+    const std::size_t n = nodes.size();
+    std::vector<unsigned char> seen(n, 0), used(payloads.size(), 0);
+    std::vector<index> queue{root};
+    seen[root] = 1;
+    if (nodes[root].depth != 0 || nodes[root].parent != root)
+      throw std::invalid_argument("smc::octree: bad root");
+    std::size_t leaves = 0;
+    std::uint32_t deepest = 0;
+    for (std::size_t head = 0; head < queue.size(); ++head) {
+      const index m = queue[head];
+      const node& nd = nodes[m];
+      deepest = nd.depth > deepest ? nd.depth : deepest;
+      if (nd.first_child == 0) {
+        if (nd.payload >= payloads.size() || used[nd.payload]++)
+          throw std::invalid_argument(
+              "smc::octree: a leaf's payload index is out of range or shared");
+        ++leaves;
+        continue;
+      }
+      if (nd.first_child >= n || n - nd.first_child < 8 || (nd.first_child - 1) % 8 != 0)
+        throw std::invalid_argument("smc::octree: child index out of range");
+      if (nd.depth >= 64) throw std::invalid_argument("smc::octree: tree too deep");
+      for (index c = nd.first_child; c < nd.first_child + 8; ++c) {
+        if (seen[c]++)
+          throw std::invalid_argument(
+              "smc::octree: a node is reached twice (cycle or shared child)");
+        if (nodes[c].parent != m || nodes[c].depth != nd.depth + 1)
+          throw std::invalid_argument("smc::octree: a child's parent or depth is inconsistent");
+        queue.push_back(c);
+      }
+    }
+    if (queue.size() != n) throw std::invalid_argument("smc::octree: unreachable nodes");
+    if (leaves != payloads.size()) throw std::invalid_argument("smc::octree: unused payloads");
+    octree t(bounds);
+    t.nodes_ = std::move(nodes);
+    t.payloads_ = std::move(payloads);
+    t.max_depth_ = deepest;
+    return t;
+  }
+
+  const std::vector<node>& nodes() const { return nodes_; }
+  const std::vector<Payload>& payloads() const { return payloads_; }
+
   octree(const octree& o)
       : bounds_(o.bounds_),
         nodes_(o.nodes_),
@@ -263,6 +315,8 @@ class octree {
   }
 
  private:
+  explicit octree(const aabb& bounds) : bounds_(bounds) {}
+
   aabb bounds_;
   std::vector<node> nodes_;
   std::vector<Payload> payloads_;

@@ -85,6 +85,52 @@ class radiance_cache {
           "smc::radiance_cache_config: memory_budget is below the empty cache's size");
   }
 
+  // The counters that are part of a cache's state (serialize.hpp).
+  struct counters {
+    std::uint64_t records = 0, splits = 0, refused_depth = 0, refused_budget = 0, rejected = 0;
+  };
+  // A cache from stored parts (serialize.hpp): validates the configuration, that every leaf's
+  // resolution matches its depth (2^(d+1) × 2^d), that only an unrefined root samples
+  // uniformly, and that counters below the root are ≥ 1. Throws std::invalid_argument.
+  radiance_cache(const radiance_cache_config& config, tree_type tree, const counters& c)
+      : config_((config.validate(), config)), tree_(std::move(tree)) {
+    const auto& nodes = tree_.nodes();
+    for (index n = 0; n < index(nodes.size()); ++n) {
+      if (nodes[n].first_child != 0) continue;
+      const leaf_cache& leaf = tree_.payload(n);
+      const std::uint32_t d = nodes[n].depth;
+      if (d > 12 || !(leaf.shape() == grid_shape{2u << d, 1u << d}))
+        throw std::invalid_argument(
+            "smc::radiance_cache: a leaf's resolution does not match its depth");
+      if (leaf.forced_uniform_pdf() != (n == tree_type::root))
+        throw std::invalid_argument(
+            "smc::radiance_cache: only the unrefined root samples uniformly");
+      if (d > 0)
+        for (std::uint32_t k = 0; k < leaf.cells(); ++k)
+          if (leaf.counter(k) < 1)
+            throw std::invalid_argument("smc::radiance_cache: a refined leaf has a zero counter");
+    }
+    if (tree_.bounds().lower != config_.bounds.lower ||
+        tree_.bounds().upper != config_.bounds.upper)
+      throw std::invalid_argument(
+          "smc::radiance_cache: the octree's bounds differ from the configuration's");
+    // the array capacities the splits would have grown (so bytes() matches the saved cache's)
+    std::size_t node_cap = 1, leaf_cap = 1;
+    for (std::size_t k = 1; 8 * k + 1 <= nodes.size(); ++k) {
+      node_cap = grown(node_cap, 8 * k + 1);
+      leaf_cap = grown(leaf_cap, 7 * k + 1);
+    }
+    tree_.reserve(node_cap, leaf_cap);
+    records_ = c.records;
+    splits_ = c.splits;
+    refused_depth_ = c.refused_depth;
+    refused_budget_ = c.refused_budget;
+    rejected_ = c.rejected;
+  }
+  counters state_counters() const {
+    return {records_, splits_, refused_depth_, refused_budget_, rejected_};
+  }
+
   const radiance_cache_config& config() const { return config_; }
   const tree_type& tree() const { return tree_; }
 

@@ -11,5 +11,6 @@
 #include "smc/radiance_cache.hpp"
 #include "smc/random.hpp"
 #include "smc/recorder.hpp"
+#include "smc/serialize.hpp"
 #include "smc/spectrum.hpp"
 #include "smc/strategy.hpp"

@@ -11,6 +11,7 @@
 #include <glm/vec4.hpp>
 
 #include <cmath>
+#include <limits>
 #include <type_traits>
 
 namespace smc {
@@ -65,6 +66,23 @@ bool is_finite(const S& s) {
   for (int c = 0; c < channels_of<S>; ++c)
     if (!std::isfinite(spectrum_traits<S>::get(s, c))) return false;
   return true;
+}
+
+// v where finite; ±Inf channels become ±(largest finite value), NaN channels fallback's.
+template <typename S>
+S finite_or(const S& v, const S& fallback) {
+  using tr = spectrum_traits<S>;
+  S out = v;
+  for (int c = 0; c < channels_of<S>; ++c) {
+    const auto x = tr::get(v, c);
+    if (std::isnan(x))
+      tr::set(out, c, tr::get(fallback, c));
+    else if (std::isinf(x))
+      tr::set(out, c,
+              x > 0 ? std::numeric_limits<scalar_of<S>>::max()
+                    : -std::numeric_limits<scalar_of<S>>::max());
+  }
+  return out;
 }
 
 // Mean over channels of |a - b| (method.md §4 step 2), in double: huge finite inputs cannot

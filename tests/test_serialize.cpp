@@ -1,0 +1,214 @@
+// save/load: exact round trips, and a loader that rejects truncated, corrupt and hostile files
+// with a message instead of crashing or allocating without bound.
+#include "smc/estimator.hpp"
+#include "smc/random.hpp"
+#include "smc/serialize.hpp"
+
+#include "fields.hpp"
+
+#include <catch2/catch.hpp>
+
+#include <cstring>
+#include <sstream>
+#include <string>
+#include <type_traits>
+#include <vector>
+
+using namespace smc;
+
+namespace {
+template <typename Spectrum>
+radiance_cache<Spectrum> learned(int n) {
+  radiance_cache_config c;
+  c.threshold = 16.0;
+  c.max_depth = 4;
+  radiance_cache<Spectrum> cache(c);
+  pcg32 rng(1, 1);
+  for (int i = 0; i < n; ++i) {
+    const glm::vec3 x =
+        glm::vec3(rng.next_float(), rng.next_float(), rng.next_float()) * 2.0f - 1.0f;
+    const glm::vec3 w = st_to_direction({rng.next_float(), rng.next_float()});
+    const glm::vec3 L =
+        smc_test::field(smc_test::field_kind::lobe, w) - glm::vec3(0.1f);  // some < 0
+    if constexpr (std::is_same_v<Spectrum, float>)
+      cache.template record<cv_order::linear>(x, w, L.x);
+    else
+      cache.template record<cv_order::linear>(x, w, L);
+  }
+  return cache;
+}
+
+std::string saved(const radiance_cache<glm::vec3>& cache) {
+  std::ostringstream out;
+  save(cache, out);
+  return out.str();
+}
+
+radiance_cache<glm::vec3> load_string(const std::string& s, std::size_t limit = std::size_t(1)
+                                                                                << 30) {
+  std::istringstream in(s);
+  return load<glm::vec3>(in, limit);
+}
+
+// Recomputes the trailing checksum, so a test can make a hostile file that passes it.
+std::string with_checksum(std::string s) {
+  const std::uint64_t h =
+      detail::fnv1a(reinterpret_cast<const unsigned char*>(s.data()), s.size() - 8);
+  for (int i = 0; i < 8; ++i) s[s.size() - 8 + std::size_t(i)] = char((h >> (8 * i)) & 0xff);
+  return s;
+}
+void put_u32(std::string& s, std::size_t at, std::uint32_t v) {
+  for (int i = 0; i < 4; ++i) s[at + std::size_t(i)] = char((v >> (8 * i)) & 0xff);
+}
+void put_f32(std::string& s, std::size_t at, float f) {
+  std::uint32_t v;
+  std::memcpy(&v, &f, 4);
+  put_u32(s, at, v);
+}
+// Offsets in the format (serialize.hpp): header 8 + 12, config 24 + 8 + 4 + 8, counters 40,
+// counts 24 → nodes start at 128; a node is 16 bytes.
+constexpr std::size_t kNodes = 8 + 12 + 24 + 8 + 4 + 8 + 40 + 24;
+}  // namespace
+
+TEST_CASE("save then load gives identical stats and queries", "[serialize]") {
+  const auto cache = learned<glm::vec3>(60000);
+  REQUIRE(cache.stats().splits > 10);
+  const auto back = load_string(saved(cache));
+  const auto a = cache.stats(), b = back.stats();
+  CHECK(a.depth == b.depth);
+  CHECK(a.nodes == b.nodes);
+  CHECK(a.leaves == b.leaves);
+  CHECK(a.cells == b.cells);
+  CHECK(a.records == b.records);
+  CHECK(a.splits == b.splits);
+  CHECK(a.bytes == b.bytes);
+  pcg32 rng(2, 2);
+  const isotropic_phase iso;
+  const inscatter_estimator<is1_cv2> ea(cache), eb(back);
+  bool same = true;
+  for (int i = 0; i < 20000; ++i) {
+    const glm::vec3 x =
+        glm::vec3(rng.next_float(), rng.next_float(), rng.next_float()) * 2.0f - 1.0f;
+    const glm::vec2 u{rng.next_float(), rng.next_float()};
+    const auto sa = ea.begin(x, {0, 0, 1}, iso, u), sb = eb.begin(x, {0, 0, 1}, iso, u);
+    same &= sa.wi == sb.wi && sa.pdf == sb.pdf && sa.G == sb.G && sa.g_radiance == sb.g_radiance;
+    const glm::vec3 w = st_to_direction({rng.next_float(), rng.next_float()});
+    same &= cache.leaf(cache.leaf_at(x)).pdf(w) == back.leaf(back.leaf_at(x)).pdf(w);
+    same &= cache.leaf(cache.leaf_at(x)).radiance(w) == back.leaf(back.leaf_at(x)).radiance(w);
+  }
+  CHECK(same);
+  // and the loaded cache keeps learning like the original
+  auto c1 = cache;
+  auto c2 = back;
+  c1.record<cv_order::linear>({0.1f, 0.1f, 0.1f}, {0, 0, 1}, glm::vec3(2.0f));
+  c2.record<cv_order::linear>({0.1f, 0.1f, 0.1f}, {0, 0, 1}, glm::vec3(2.0f));
+  CHECK(c1.leaf(c1.leaf_at({0.1f, 0.1f, 0.1f})).mean() ==
+        c2.leaf(c2.leaf_at({0.1f, 0.1f, 0.1f})).mean());
+  // saving the loaded cache reproduces the file byte for byte
+  CHECK(saved(back) == saved(cache));
+}
+
+TEST_CASE("a fresh cache and a mono cache round-trip", "[serialize]") {
+  radiance_cache<glm::vec3> fresh(radiance_cache_config{});
+  CHECK(load_string(saved(fresh)).stats().nodes == 1);
+  const auto mono = learned<float>(20000);
+  std::stringstream io;
+  save(mono, io);
+  const auto back = load<float>(io);
+  CHECK(back.stats().cells == mono.stats().cells);
+  std::stringstream io2;
+  save(mono, io2);
+  CHECK_THROWS_WITH(load<glm::vec3>(io2), Catch::Contains("spectrum"));  // wrong type
+}
+
+TEST_CASE("truncated files are rejected with a message", "[serialize]") {
+  const std::string file = saved(learned<glm::vec3>(3000));
+  for (std::size_t len = 0; len < file.size(); len += (len < 300 ? 1 : 97)) {
+    INFO("length " << len);
+    CHECK_THROWS_AS(load_string(file.substr(0, len)), serialize_error);
+  }
+  CHECK_THROWS_WITH(load_string(""), Catch::Contains("magic"));
+}
+
+TEST_CASE("corrupt files fail the checksum", "[serialize]") {
+  const std::string file = saved(learned<glm::vec3>(3000));
+  pcg32 rng(3, 3);
+  for (int i = 0; i < 300; ++i) {
+    std::string bad = file;
+    const std::size_t at = 8 + rng.next_uint() % (bad.size() - 8);
+    bad[at] = char(bad[at] ^ char(1 + rng.next_uint() % 255));
+    CHECK_THROWS_AS(load_string(bad), serialize_error);
+  }
+  std::string bad = file;
+  bad[bad.size() - 1] ^= 1;
+  CHECK_THROWS_WITH(load_string(bad), Catch::Contains("checksum"));
+}
+
+TEST_CASE("hostile files with a valid checksum are rejected", "[serialize]") {
+  const auto cache = learned<glm::vec3>(3000);
+  REQUIRE(cache.stats().nodes >= 9);
+  const std::string file = saved(cache);
+  auto expect = [&](std::string s, const char* what) {
+    INFO(what);
+    CHECK_THROWS_WITH(load_string(with_checksum(std::move(s))), Catch::Contains(what));
+  };
+  std::string s = file;
+  put_u32(s, 8, 99);  // version
+  expect(s, "version");
+  s = file;
+  put_u32(s, kNodes, 5);  // root's first child not at a block of 8
+  expect(s, "child index");
+  s = file;
+  put_u32(s, kNodes, 0x7fffffff);  // out of range
+  expect(s, "child index");
+  s = file;
+  put_u32(s, kNodes + 16 + 8, 3);  // node 1's parent
+  expect(s, "parent");
+  s = file;
+  put_u32(s, kNodes + 16 + 12, 7);  // node 1's depth
+  expect(s, "depth");
+  {  // a leaf shares another leaf's payload
+    std::vector<std::uint32_t> leaves;
+    for (std::uint32_t n = 0; n < cache.tree().nodes().size(); ++n)
+      if (cache.tree().is_leaf(n)) leaves.push_back(n);
+    s = file;
+    put_u32(s, kNodes + 16 * leaves[1] + 4, cache.tree().nodes()[leaves[0]].payload);
+    expect(s, "payload");
+  }
+  // a cycle: node 1 (a leaf) claims children 1..8, itself among them
+  s = file;
+  put_u32(s, kNodes + 16, 1);
+  expect(s, "twice");
+  // counts that promise more data than the file holds: no allocation, a message
+  s = file;
+  for (int i = 0; i < 8; ++i) s[kNodes - 24 + std::size_t(i)] = char(0xff);  // node count
+  expect(s, "counts exceed");
+  s = file;
+  for (int i = 0; i < 8; ++i) s[kNodes - 8 + std::size_t(i)] = char(0x7f);  // cell count
+  expect(s, "counts exceed");
+  // values: the first leaf's first cell (after all nodes, then W, H, uniform)
+  const std::size_t nodes = cache.tree().nodes().size();
+  const std::size_t cell0 = kNodes + 16 * nodes + 9;
+  s = file;
+  put_f32(s, cell0, std::numeric_limits<float>::quiet_NaN());  // c.x
+  expect(s, "non-finite");
+  s = file;
+  put_f32(s, cell0 + 12, -1.0f);  // q
+  expect(s, "q < 0");
+  s = file;
+  put_u32(s, kNodes + 16 * nodes, 4);  // the first leaf's width: resolution ≠ depth
+  expect(s, "shape");
+  s = file;
+  put_u32(s, 8 + 12 + 24 + 8, 100);  // max depth in the stored configuration
+  expect(s, "max_depth");
+  // a zero counter in a refined leaf (the first leaf is a child of the root)
+  s = file;
+  put_u32(s, cell0 + 16, 0);
+  expect(s, "zero counter");
+}
+
+TEST_CASE("the memory limit bounds what load reads", "[serialize]") {
+  const std::string file = saved(learned<glm::vec3>(20000));
+  CHECK_THROWS_WITH(load_string(file, file.size() / 2), Catch::Contains("memory limit"));
+  CHECK_NOTHROW(load_string(file, file.size()));
+}
