@@ -78,6 +78,27 @@ direction_draw draw_direction(const Cache& c, const Phase& phase, const glm::vec
   }
 }
 
+// finish() = record() + value(), shared by the estimators (CRTP: value() is the derived's).
+template <typename Derived, typename Strategy, typename Spectrum>
+class recording_estimator {
+ public:
+  // Fig. 2, second half: the estimate for the traced L; the record (x, ω_i, L) goes to rec.
+  template <typename Sample, typename Recorder>
+  Spectrum finish(const Sample& s, const Spectrum& L, Recorder& rec) const {
+    record(s, L, rec);
+    return static_cast<const Derived&>(*this).value(s, L);
+  }
+  // The record half alone (value() is the estimate half), for renderers that estimate with
+  // one L and learn from another. A non-finite L is rejected and counted.
+  template <typename Sample, typename Recorder>
+  void record(const Sample& s, const Spectrum& L, Recorder& rec) const {
+    if (!is_finite(L)) return rec.reject();
+    if constexpr (Strategy::uses_cache)
+      rec.template record<Strategy::control_variate>(
+          vertex_record<Spectrum>{s.position, s.wi, L, s.g_radiance, s.leaf, s.shape, s.cell});
+  }
+};
+
 }  // namespace detail
 
 // The snapshot begin() takes for one in-scatter estimate.
@@ -101,7 +122,9 @@ struct inscatter_sample {
 };
 
 template <typename Strategy, typename Spectrum = glm::vec3>
-class inscatter_estimator {
+class inscatter_estimator
+    : public detail::recording_estimator<inscatter_estimator<Strategy, Spectrum>, Strategy,
+                                         Spectrum> {
  public:
   using cache_type = radiance_cache<Spectrum>;
   using sample = inscatter_sample<Spectrum>;
@@ -140,25 +163,11 @@ class inscatter_estimator {
     }
   }
 
-  // Fig. 2, second half: G + (f - g)/p with f = L·Φ, g = g̃/4π; the record goes to rec.
-  template <typename Recorder>
-  Spectrum finish(const sample& s, const Spectrum& L, Recorder& rec) const {
-    record(s, L, rec);
-    return value(s, L);
-  }
-  // The two halves of finish(), for renderers that estimate with one L and learn from
-  // another (e.g. Russian roulette: estimate with L/q, learn from L).
+  // G + (f - g)/p with f = L·Φ, g = g̃/4π for the traced L (finish = record + value).
   Spectrum value(const sample& s, const Spectrum& L) const {
     if (!is_finite(L)) return s.G;
     // a huge finite L can overflow float arithmetic: saturate rather than return Inf
     return finite_or(Spectrum(s.G + (L * s.phase - s.g_radiance * inv_four_pi) / s.pdf), s.G);
-  }
-  template <typename Recorder>
-  void record(const sample& s, const Spectrum& L, Recorder& rec) const {
-    if (!is_finite(L)) return rec.reject();
-    if constexpr (Strategy::uses_cache)
-      rec.template record<order>(
-          vertex_record<Spectrum>{s.position, s.wi, L, s.g_radiance, s.leaf, s.shape, s.cell});
   }
 
   // Convenience: begin, trace(x, ω_i) → L, finish.
@@ -166,7 +175,7 @@ class inscatter_estimator {
   Spectrum estimate(const glm::vec3& x, const glm::vec3& wo, const Phase& phase, const glm::vec2& u,
                     Trace&& trace, Recorder& rec) const {
     const sample s = begin(x, wo, phase, u);
-    return finish(s, trace(x, s.direction()), rec);
+    return this->finish(s, trace(x, s.direction()), rec);
   }
 
  private:
@@ -194,7 +203,8 @@ struct step_sample {
 };
 
 template <typename Strategy, typename Spectrum = glm::vec3>
-class step_estimator {
+class step_estimator
+    : public detail::recording_estimator<step_estimator<Strategy, Spectrum>, Strategy, Spectrum> {
  public:
   using cache_type = radiance_cache<Spectrum>;
   using sample = step_sample<Spectrum>;
@@ -278,12 +288,7 @@ class step_estimator {
     }
   }
 
-  // G + (f - g)/p over the virtual domain; the record (x, traced direction, L) goes to rec.
-  template <typename Recorder>
-  Spectrum finish(const sample& s, const Spectrum& L, Recorder& rec) const {
-    record(s, L, rec);
-    return value(s, L);
-  }
+  // G + (f - g)/p over the virtual domain (finish = record + value, from the base).
   Spectrum value(const sample& s, const Spectrum& L) const {
     if (!is_finite(L)) return s.G;
     const Spectrum v =
@@ -291,19 +296,12 @@ class step_estimator {
                            : (L - s.g_radiance) * (s.k_t / s.pdf));
     return finite_or(v, s.G);
   }
-  template <typename Recorder>
-  void record(const sample& s, const Spectrum& L, Recorder& rec) const {
-    if (!is_finite(L)) return rec.reject();
-    if constexpr (Strategy::uses_cache)
-      rec.template record<order>(
-          vertex_record<Spectrum>{s.position, s.wi, L, s.g_radiance, s.leaf, s.shape, s.cell});
-  }
 
   template <typename Phase, typename Trace, typename Recorder>
   Spectrum estimate(const glm::vec3& x, const glm::vec3& dir, float k_t, float k_s,
                     const Phase& phase, const glm::vec3& u, Trace&& trace, Recorder& rec) const {
     const sample s = begin(x, dir, k_t, k_s, phase, u);
-    return finish(s, trace(x, s), rec);
+    return this->finish(s, trace(x, s), rec);
   }
 
  private:
