@@ -1,6 +1,11 @@
 add_executable(smc-cache-demo cache_demo.cpp)
 target_link_libraries(smc-cache-demo PRIVATE smc::smc smc_warnings)
 
+add_executable(smc-staged-threads staged_threads.cpp)
+target_link_libraries(smc-staged-threads PRIVATE smc::smc Threads::Threads smc_warnings)
+add_test(NAME staged_threads_example_is_deterministic COMMAND smc-staged-threads)
+target_link_libraries(smc-cache-demo PRIVATE smc::smc smc_warnings)
+
 # The reference integrator (examples/render): a library for the tests and the study, and the
 # smc-render program. CLI11 and libpng come from Debian (libcli11-dev, libpng-dev).
 add_library(smc_render_core STATIC render/image.cpp)
