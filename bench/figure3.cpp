@@ -73,6 +73,7 @@ int main(int argc, char** argv) {
   std::vector<std::string> strategies{"mc", "is0_cv1", "is0_cv2", "is1_cv0", "is1_cv1", "is1_cv2"};
   std::vector<float> defensives{0.1f};
   std::vector<double> thresholds{256.0};
+  std::vector<int> levels{3};
   int max_spp = 4096, ref_spp = 65536, width = 64, threads = 2;
   double max_seconds = 120.0;
   std::string ref_dir = ".", csv_path = "figure3.csv";
@@ -86,6 +87,8 @@ int main(int argc, char** argv) {
       ->check(CLI::Range(0.0f, 1.0f));
   app.add_option("--threshold", thresholds, "one run per value (cache strategies)")
       ->check(CLI::Range(1.0, 1e9));
+  app.add_option("--ray-cv-level", levels, "ray-cv: one run per octree level of G' (-1: leaves)")
+      ->check(CLI::Range(-1, 12));
   app.add_option("--max-spp", max_spp)->check(CLI::Range(1, 1 << 20));
   app.add_option("--max-seconds", max_seconds,
                  "stop a configuration at the first checkpoint past this");
@@ -95,6 +98,12 @@ int main(int argc, char** argv) {
   app.add_option("--threads", threads, "threads for the reference render")
       ->check(CLI::Range(1, 64));
   app.add_option("--csv", csv_path);
+  std::string learning = "immediate";
+  int stage_spp = 1;
+  app.add_option("--learning", learning, "immediate (paper-exact) | staged")
+      ->check(CLI::IsMember({"immediate", "staged"}));
+  app.add_option("--stage-spp", stage_spp, "passes per stage (staged)")
+      ->check(CLI::Range(1, 1 << 20));
   CLI11_PARSE(app, argc, argv);
 
   std::ofstream csv(csv_path);
@@ -102,8 +111,9 @@ int main(int argc, char** argv) {
     std::fprintf(stderr, "cannot write %s\n", csv_path.c_str());
     return 1;
   }
-  csv << "albedo,estimator,strategy,threshold,defensive,spp,seconds,rmse,mse,efficiency,max_weight,"
-         "vertices_per_path,cells\n";
+  csv << "albedo,estimator,strategy,threshold,defensive,level,learning,spp,seconds,rmse,mse,"
+         "efficiency,"
+         "max_weight,vertices_per_path,cells\n";
   for (float albedo : albedos) {
     render::testbed scene;
     scene.albedo = albedo;
@@ -111,39 +121,46 @@ int main(int argc, char** argv) {
     for (const auto& est : estimators)
       for (const auto& strategy : strategies)
         for (double threshold : thresholds)
-          for (float defensive : defensives) {
-            const bool cache = strategy != "mc" && strategy != "is0_cv0";
-            const bool is1 = strategy.rfind("is1", 0) == 0;
-            if (!cache && threshold != thresholds.front()) continue;
-            if (!is1 && defensive != defensives.front()) continue;
-            render::render_options opt;
-            opt.width = opt.height = width;
-            opt.strategy = strategy;
-            render::parse_estimator(est, opt.integrator.kind);
-            opt.integrator.defensive = defensive;
-            opt.cache.threshold = threshold;
-            opt.seed = 7;
-            render::render_session s(scene, opt);
-            render::progress_bar bar("a=" + std::to_string(albedo).substr(0, 3) + " " + est + " " +
-                                     strategy);
-            for (int checkpoint = 1; checkpoint <= max_spp; checkpoint *= 4) {
-              while (s.spp() < checkpoint) {
-                s.run_pass();
-                bar.update(double(s.spp()) / max_spp, "spp " + std::to_string(s.spp()));
+          for (float defensive : defensives)
+            for (int level : levels) {
+              const bool cache = strategy != "mc" && strategy != "is0_cv0";
+              const bool is1 = strategy.rfind("is1", 0) == 0;
+              if (!cache && threshold != thresholds.front()) continue;
+              if (!is1 && defensive != defensives.front()) continue;
+              if ((est != "ray-cv" || !cache) && level != levels.front()) continue;
+              render::render_options opt;
+              opt.width = opt.height = width;
+              opt.strategy = strategy;
+              render::parse_estimator(est, opt.integrator.kind);
+              opt.integrator.defensive = defensive;
+              opt.integrator.ray_cv_level = level;
+              opt.learning = learning == "staged" ? render::learning_mode::staged
+                                                  : render::learning_mode::immediate;
+              opt.stage_spp = stage_spp;
+              opt.cache.threshold = threshold;
+              opt.seed = 7;
+              render::render_session s(scene, opt);
+              render::progress_bar bar("a=" + std::to_string(albedo).substr(0, 3) + " " + est +
+                                       " " + strategy);
+              for (int checkpoint = 1; checkpoint <= max_spp; checkpoint *= 4) {
+                while (s.spp() < checkpoint) {
+                  s.run_pass();
+                  bar.update(double(s.spp()) / max_spp, "spp " + std::to_string(s.spp()));
+                }
+                const double mse_raw = render::mean_squared_difference(s.mean(), ref.mean);
+                const double mse = std::max(0.0, mse_raw - ref.noise_mse);
+                const auto& st = s.stats();
+                csv << albedo << "," << est << "," << strategy << "," << threshold << ","
+                    << defensive << "," << level << "," << learning << "," << s.spp() << ","
+                    << s.seconds() << "," << std::sqrt(mse) << "," << mse << ","
+                    << (mse > 0.0 ? 1.0 / (mse * s.seconds()) : 0.0) << "," << st.max_weight << ","
+                    << double(st.vertices) / double(st.paths) << ","
+                    << (s.uses_cache() ? s.cache().stats().cells : 0) << "\n";
+                csv.flush();
+                if (s.seconds() > max_seconds) break;
               }
-              const double mse_raw = render::mean_squared_difference(s.mean(), ref.mean);
-              const double mse = std::max(0.0, mse_raw - ref.noise_mse);
-              const auto& st = s.stats();
-              csv << albedo << "," << est << "," << strategy << "," << threshold << "," << defensive
-                  << "," << s.spp() << "," << s.seconds() << "," << std::sqrt(mse) << "," << mse
-                  << "," << (mse > 0.0 ? 1.0 / (mse * s.seconds()) : 0.0) << "," << st.max_weight
-                  << "," << double(st.vertices) / double(st.paths) << ","
-                  << (s.uses_cache() ? s.cache().stats().cells : 0) << "\n";
-              csv.flush();
-              if (s.seconds() > max_seconds) break;
+              bar.finish();
             }
-            bar.finish();
-          }
   }
   return 0;
 }

@@ -6,8 +6,10 @@
 //              step is drawn ∝ e^{-σ_t s} on [0, Δ]; one new ray per step over the 1 + 4π
 //              domain; every step records.
 //   ray_cv      (C, method.md §8): per segment [0, d] in the medium, with T = e^{-σ_t d},
-//              T·L_b + α·G_ray + α(1 - T)·(f - g)/p, G_ray summed exactly over the octree
-//              leaves the segment crosses, the distance forced ∝ σ_t e^{-σ_t t} on [0, d].
+//              T·L_b + α·G'_ray + α(1 - T)·(L̂_i(x) - G'(x)), G'_ray the exact integral of a
+//              piecewise-constant G' over the octree pieces the segment crosses (the leaves,
+//              or the nodes at ray_cv_level: a coarser G' bounds the traversal cost), the
+//              distance forced ∝ σ_t e^{-σ_t t} on [0, d], L̂_i the in-scatter SMC estimate.
 //              Russian roulette on the residual, survival α(1 - T), keeps the recursion
 //              finite and unbiased.
 // Paths are cut after max_bounces scattering events (1000 by default: never reached on the
@@ -49,6 +51,9 @@ struct integrator_settings {
   estimator_kind kind = estimator_kind::ray_cv;
   float optical_step = 0.3f;  // ray-march step Δ·σ_t
   float defensive = 0.1f;     // ε of the is1 mixture (1 - ε)·p_cache + ε·p_phase
+  // ray-cv: the octree level of the ray control variate's piecewise-constant G' (below it,
+  // a node stands for its subtree by a fixed representative leaf); -1: the leaves themselves.
+  int ray_cv_level = 3;
   int max_bounces = 1000;
 };
 
@@ -164,14 +169,23 @@ class integrator {
     const float t = t0 + std::min(truncated_exp_sample(rng, 1.0f - T), t1 - t0);
     const glm::vec3 x = r.o + t * r.d;
     const glm::vec2 u{rng.next_float(), rng.next_float()};
-    glm::vec3 g_ray(0.0f);
-    if constexpr (uses_cv) {  // G_ray = Σ mean_leaf·(e^{-σ(t_in - t0)} - e^{-σ(t_out - t0)})
-      float e_in = 1.0f;      // e^{-σ(t_in - t0)}, carried from one leaf to the next
-      cache_.for_each_leaf_along(r.o, r.d, t0, t1, [&](float, float b, std::uint32_t leaf) {
+    // G_ray = Σ over the pieces of G' crossed: G'·(e^{-σ(t_in - t0)} - e^{-σ(t_out - t0)}), with
+    // G' the mean of the leaf (or, above ray_cv_level, of the node's representative leaf)
+    glm::vec3 g_ray(0.0f), g_at_x(0.0f);
+    const auto& tree = cache_.tree();
+    const std::uint32_t level =
+        settings_.ray_cv_level < 0 ? ~0u : std::uint32_t(settings_.ray_cv_level);
+    auto piece_mean = [&](std::uint32_t node) {
+      return cache_.leaf(tree.first_leaf_below(node)).mean();
+    };
+    if constexpr (uses_cv) {
+      float e_in = 1.0f;  // e^{-σ(t_in - t0)}, carried from one piece to the next
+      tree.for_each_node_along(r.o, r.d, t0, t1, level, [&](float, float b, std::uint32_t node) {
         const float e_out = std::exp(-sigma * (b - t0));
-        g_ray += cache_.leaf(leaf).mean() * (e_in - e_out);
+        g_ray += piece_mean(node) * (e_in - e_out);
         e_in = e_out;
       });
+      g_at_x = piece_mean(tree.locate_at_level(x, level));
     }
     // same state as G_ray: no record reaches the cache between the two
     const auto s = inscatter_.begin(x, -r.d, phase_, u);
@@ -183,7 +197,8 @@ class integrator {
     if (!(bounce < settings_.max_bounces && rng.next_float() < q)) return result;
     const glm::vec3 L = ray_cv({x, s.direction()}, rng, rec, st, bounce + 1);
     inscatter_.record(s, L, rec);
-    return result + (inscatter_.value(s, L) - s.G);
+    // the in-scatter estimate of L_i(x) minus the G' that G_ray integrated at x
+    return result + (inscatter_.value(s, L) - g_at_x);
   }
 
   const testbed& scene_;

@@ -40,6 +40,8 @@ int main(int argc, char** argv) {
       ->check(CLI::IsMember({"free-flight", "ray-march", "ray-cv"}));
   app.add_option("--step", settings.optical_step, "ray-march optical step")
       ->check(CLI::Range(1e-3f, 10.0f));
+  app.add_option("--ray-cv-level", settings.ray_cv_level, "ray-cv: octree level of G' (-1: leaves)")
+      ->check(CLI::Range(-1, 12));
   app.add_option("--defensive", settings.defensive, "is1 mixture weight of phase sampling")
       ->check(CLI::Range(0.0f, 1.0f));
   app.add_option("--threshold", threshold, "refinement criterion T (mean record counter)")
@@ -104,6 +106,11 @@ int main(int argc, char** argv) {
         "time %.3f s, %d spp, %.3g paths/s, %.3g vertices/s, %.2f vertices/path, max weight %.1f\n",
         secs, session.spp(), double(st.paths) / secs, double(st.vertices) / secs,
         double(st.vertices) / double(st.paths), double(st.max_weight));
+    if (session.uses_cache() && learning == "staged")
+      std::printf(
+          "staged records: peak %zu per stage of %d spp, %zu B each (%.2f MB)\n",
+          session.peak_stage_records(), stage_spp, render::render_session::bytes_per_record(),
+          double(session.peak_stage_records() * render::render_session::bytes_per_record()) / 1e6);
     if (session.uses_cache()) {
       const auto cs = session.cache().stats();
       std::printf(

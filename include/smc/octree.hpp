@@ -203,6 +203,14 @@ class octree {
   template <typename F>
   void for_each_leaf_along(const glm::vec3& o, const glm::vec3& d, float t0, float t1,
                            F&& f) const {
+    for_each_node_along(o, d, t0, t1, ~std::uint32_t(0), std::forward<F>(f));
+  }
+
+  // As for_each_leaf_along, but stops descending at `max_level`: f receives leaves shallower
+  // than that and internal nodes at that level (a coarser partition of the ray).
+  template <typename F>
+  void for_each_node_along(const glm::vec3& o, const glm::vec3& d, float t0, float t1,
+                           std::uint32_t max_level, F&& f) const {
     float lo = t0, hi = t1;
     for (int a = 0; a < 3; ++a) {  // slab clip to the root box
       if (d[a] == 0.0f) {
@@ -228,7 +236,7 @@ class octree {
     while (top > 0) {
       const item it = stack[--top];
       const node& nd = nodes_[it.node];
-      if (nd.first_child == 0) {
+      if (nd.first_child == 0 || nd.depth >= max_level) {
         f(it.ta, it.tb, it.node);
         continue;
       }
@@ -259,6 +267,28 @@ class octree {
           stack[top++] = {nd.first_child + oct, c, child_half, cuts[k], cuts[k + 1]};
       }
     }
+  }
+
+  // The leaf reached from node n by always taking its child of octant 0: a fixed
+  // representative of n's subtree, O(depth).
+  index first_leaf_below(index n) const {
+    while (nodes_[n].first_child != 0) n = nodes_[n].first_child;
+    return n;
+  }
+  // The node containing x at `level` (or the leaf, if shallower), O(level).
+  index locate_at_level(const glm::vec3& x, std::uint32_t level) const {
+    const glm::vec3 p = bounds_.clamp(x);
+    glm::vec3 c = bounds_.centre(), half = 0.5f * bounds_.extent();
+    index n = root;
+    while (nodes_[n].first_child != 0 && nodes_[n].depth < level) {
+      half *= 0.5f;
+      const std::uint32_t o = std::uint32_t(p.x >= c.x) | (std::uint32_t(p.y >= c.y) << 1) |
+                              (std::uint32_t(p.z >= c.z) << 2);
+      c += glm::vec3(o & 1u ? half.x : -half.x, o & 2u ? half.y : -half.y,
+                     o & 4u ? half.z : -half.z);
+      n = nodes_[n].first_child + o;
+    }
+    return n;
   }
 
   // The box of node n, in O(depth).
