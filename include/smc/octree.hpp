@@ -175,23 +175,9 @@ class octree {
 
   // The leaf containing x, in O(depth).
   location locate(const glm::vec3& x) const {
-    glm::vec3 p = x;
     const bool outside = !bounds_.contains(x);
-    if (outside) {
-      p = bounds_.clamp(x);
-      outside_.fetch_add(1, std::memory_order_relaxed);
-    }
-    glm::vec3 c = bounds_.centre(), half = 0.5f * bounds_.extent();
-    index n = root;
-    while (nodes_[n].first_child != 0) {
-      half *= 0.5f;
-      const std::uint32_t o = std::uint32_t(p.x >= c.x) | (std::uint32_t(p.y >= c.y) << 1) |
-                              (std::uint32_t(p.z >= c.z) << 2);
-      c += glm::vec3(o & 1u ? half.x : -half.x, o & 2u ? half.y : -half.y,
-                     o & 4u ? half.z : -half.z);
-      n = nodes_[n].first_child + o;
-    }
-    return {n, outside};
+    if (outside) outside_.fetch_add(1, std::memory_order_relaxed);
+    return {descend(outside ? bounds_.clamp(x) : x, ~std::uint32_t(0)), outside};
   }
 
   // Visits the leaves a ray segment o + t·d, t ∈ [t0, t1], crosses, in order along the ray:
@@ -275,20 +261,9 @@ class octree {
     while (nodes_[n].first_child != 0) n = nodes_[n].first_child;
     return n;
   }
-  // The node containing x at `level` (or the leaf, if shallower), O(level).
+  // The node containing x at `level` (or the leaf, if shallower), O(level). Not counted.
   index locate_at_level(const glm::vec3& x, std::uint32_t level) const {
-    const glm::vec3 p = bounds_.clamp(x);
-    glm::vec3 c = bounds_.centre(), half = 0.5f * bounds_.extent();
-    index n = root;
-    while (nodes_[n].first_child != 0 && nodes_[n].depth < level) {
-      half *= 0.5f;
-      const std::uint32_t o = std::uint32_t(p.x >= c.x) | (std::uint32_t(p.y >= c.y) << 1) |
-                              (std::uint32_t(p.z >= c.z) << 2);
-      c += glm::vec3(o & 1u ? half.x : -half.x, o & 2u ? half.y : -half.y,
-                     o & 4u ? half.z : -half.z);
-      n = nodes_[n].first_child + o;
-    }
-    return n;
+    return descend(bounds_.clamp(x), level);
   }
 
   // The box of node n, in O(depth).
@@ -346,6 +321,21 @@ class octree {
 
  private:
   explicit octree(const aabb& bounds) : bounds_(bounds) {}
+
+  // From the root towards the point p (inside the bounds) down to `level` or a leaf.
+  index descend(const glm::vec3& p, std::uint32_t level) const {
+    glm::vec3 c = bounds_.centre(), half = 0.5f * bounds_.extent();
+    index n = root;
+    while (nodes_[n].first_child != 0 && nodes_[n].depth < level) {
+      half *= 0.5f;
+      const std::uint32_t o = std::uint32_t(p.x >= c.x) | (std::uint32_t(p.y >= c.y) << 1) |
+                              (std::uint32_t(p.z >= c.z) << 2);
+      c += glm::vec3(o & 1u ? half.x : -half.x, o & 2u ? half.y : -half.y,
+                     o & 4u ? half.z : -half.z);
+      n = nodes_[n].first_child + o;
+    }
+    return n;
+  }
 
   aabb bounds_;
   std::vector<node> nodes_;
