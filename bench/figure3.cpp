@@ -73,7 +73,7 @@ int main(int argc, char** argv) {
   std::vector<std::string> strategies{"mc", "is0_cv1", "is0_cv2", "is1_cv0", "is1_cv1", "is1_cv2"};
   std::vector<float> defensives{0.1f};
   std::vector<double> thresholds{256.0};
-  std::vector<int> levels{3};
+  std::vector<int> levels{-1};
   int max_spp = 4096, ref_spp = 65536, width = 64, threads = 2;
   double max_seconds = 120.0;
   std::string ref_dir = ".", csv_path = "figure3.csv";

@@ -53,7 +53,7 @@ struct integrator_settings {
   float defensive = 0.1f;     // ε of the is1 mixture (1 - ε)·p_cache + ε·p_phase
   // ray-cv: the octree level of the ray control variate's piecewise-constant G' (below it,
   // a node stands for its subtree by a fixed representative leaf); -1: the leaves themselves.
-  int ray_cv_level = 3;
+  int ray_cv_level = -1;
   int max_bounces = 1000;
 };
 
