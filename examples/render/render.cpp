@@ -100,8 +100,10 @@ int main(int argc, char** argv) {
 
     const auto& st = session.stats();
     const double secs = session.seconds();
-    std::printf("scene testbed, albedo %.2f, %dx%d, estimator %s, strategy %s, threads %d\n",
-                albedo, width, height, estimator.c_str(), strategy.c_str(), threads);
+    session.end_stage();  // the records of a last, partial stage
+    std::printf(
+        "scene testbed, albedo %.2f, %dx%d, estimator %s, strategy %s, %s learning, threads %d\n",
+        albedo, width, height, estimator.c_str(), strategy.c_str(), learning.c_str(), threads);
     std::printf(
         "time %.3f s, %d spp, %.3g paths/s, %.3g vertices/s, %.2f vertices/path, max weight %.1f\n",
         secs, session.spp(), double(st.paths) / secs, double(st.vertices) / secs,
