@@ -77,7 +77,7 @@ int main(int argc, char** argv) {
               width, width, seconds);
   const result a = render_pair(scene, mc, seconds, "free-flight mc     ");
   const result b = render_pair(scene, smc_opt, seconds, "ray-cv is1_cv2     ");
-  render::write_png(render::side_by_side({a.average, b.average}), png);
+  render::write_png(render::enlarge(render::side_by_side({a.average, b.average}, 2), 4), png);
 
   const double eff_a = 1.0 / (a.variance * a.seconds), eff_b = 1.0 / (b.variance * b.seconds);
   std::printf("\n%-28s %8s %10s %12s %12s\n", "method", "spp", "seconds", "variance", "efficiency");

@@ -107,6 +107,13 @@ void write_png(const image& img, const std::string& path, float exposure) {
   png_destroy_write_struct(&png, &info);
 }
 
+image enlarge(const image& img, int k) {
+  image out(img.width * k, img.height * k);
+  for (int y = 0; y < out.height; ++y)
+    for (int x = 0; x < out.width; ++x) out.at(x, y) = img.at(x / k, y / k);
+  return out;
+}
+
 image side_by_side(const std::vector<image>& images, int gap) {
   int w = 0, h = 0;
   for (const auto& im : images) {

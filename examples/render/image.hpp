@@ -30,6 +30,8 @@ void write_pfm(const image& img, const std::string& path);
 image read_pfm(const std::string& path);
 // Linear RGB × exposure, clamped, sRGB-encoded, 8 bits.
 void write_png(const image& img, const std::string& path, float exposure = 1.0f);
+// Each pixel repeated k × k times (for looking at small renders).
+image enlarge(const image& img, int k);
 // Images side by side with a gap (equal heights).
 image side_by_side(const std::vector<image>& images, int gap = 4);
 
