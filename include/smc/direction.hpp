@@ -79,8 +79,7 @@ struct grid_shape {
 inline std::uint32_t grid_coordinate_index(float x, std::uint32_t n) {
   const float v = x * float(n);
   if (!(v > 0.0f)) return 0;
-  const auto i = v < float(n) ? std::uint32_t(v) : n - 1;
-  return i < n ? i : n - 1;
+  return v < float(n) ? std::uint32_t(v) : n - 1;
 }
 
 // Column and row of the cell containing st.

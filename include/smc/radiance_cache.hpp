@@ -21,6 +21,7 @@
 #include "smc/directional_cache.hpp"
 #include "smc/octree.hpp"
 
+#include <cassert>
 #include <cmath>
 #include <cstdint>
 #include <limits>
@@ -80,6 +81,7 @@ class radiance_cache {
 
   explicit radiance_cache(const radiance_cache_config& config)
       : config_((config.validate(), config)), tree_(config.bounds, root_cache()) {
+    leaf_heap_bytes_ = tree_.payload(tree_type::root).heap_bytes();
     if (bytes() > config_.memory_budget)
       throw std::invalid_argument(
           "smc::radiance_cache_config: memory_budget is below the empty cache's size");
@@ -121,6 +123,9 @@ class radiance_cache {
       leaf_cap = grown(leaf_cap, 7 * k + 1);
     }
     tree_.reserve(node_cap, leaf_cap);
+    leaf_heap_bytes_ = 0;
+    tree_.for_each_leaf(
+        [&](index, const leaf_cache& leaf) { leaf_heap_bytes_ += leaf.heap_bytes(); });
     records_ = c.records;
     splits_ = c.splits;
     refused_depth_ = c.refused_depth;
@@ -196,6 +201,11 @@ class radiance_cache {
     s.leaves = tree_.leaf_count();
     tree_.for_each_leaf([&](index, const leaf_cache& c) { s.cells += c.cells(); });
     s.bytes = bytes();
+#ifndef NDEBUG
+    std::size_t recount = 0;
+    tree_.for_each_leaf([&](index, const leaf_cache& c) { recount += c.heap_bytes(); });
+    assert(recount == leaf_heap_bytes_);
+#endif
     s.records = records_;
     s.splits = splits_;
     s.refused_depth = refused_depth_;
@@ -205,12 +215,9 @@ class radiance_cache {
     return s;
   }
 
-  // Bytes of every allocation: the octree's two arrays and each leaf's cells.
-  std::size_t bytes() const {
-    std::size_t b = sizeof(*this) + tree_.bytes();
-    tree_.for_each_leaf([&](index, const leaf_cache& c) { b += c.heap_bytes(); });
-    return b;
-  }
+  // Bytes of every allocation: the octree's two arrays and each leaf's cells, O(1): the
+  // leaves' share is kept up to date by every split (stats() checks it against a recount).
+  std::size_t bytes() const { return sizeof(*this) + tree_.bytes() + leaf_heap_bytes_; }
 
  private:
   // §4.3: the root starts with 2 zero cells and samples uniformly until it refines.
@@ -262,10 +269,12 @@ class radiance_cache {
     }
     tree_.reserve(node_cap, leaf_cap);  // may move the payloads: look the leaf up again
     leaf_cache& refined = tree_.payload(n);
+    const std::size_t coarse_bytes = refined.heap_bytes();
     refined.refine();
     refined.divide_counters(32);
     refined.force_uniform_pdf(false);  // the copies' PDFs inherit ≥ T records: use them
     tree_.split(n, [](const leaf_cache& parent, std::uint32_t) { return parent; });
+    leaf_heap_bytes_ += 8 * cache_bytes - coarse_bytes;
     ++splits_;
   }
 
@@ -279,6 +288,7 @@ class radiance_cache {
   radiance_cache_config config_;
   tree_type tree_;
   std::uint64_t records_ = 0, splits_ = 0, refused_depth_ = 0, refused_budget_ = 0, rejected_ = 0;
+  std::size_t leaf_heap_bytes_ = 0;  // Σ heap_bytes() over the leaves
 };
 
 }  // namespace smc
