@@ -32,13 +32,13 @@ grid_shape shape_for(std::int64_t n) {
 constexpr std::size_t kInputs = 1 << 12;
 
 struct inputs {
-  std::vector<glm::vec2> u;
+  std::vector<glm::vec3> u;
   std::vector<glm::vec3> w;
   std::vector<glm::vec3> L;
   explicit inputs(std::uint64_t seed) {
     pcg32 rng(seed, 99);
     for (std::size_t i = 0; i < kInputs; ++i) {
-      u.push_back({rng.next_float(), rng.next_float()});
+      u.push_back({rng.next_float(), rng.next_float(), rng.next_float()});
       const glm::vec3 d = st_to_direction({rng.next_float(), rng.next_float()});
       w.push_back(d);
       L.push_back(glm::vec3(1.0f + d.x, 0.5f + 0.5f * d.y, 2.0f * rng.next_float()));

@@ -41,7 +41,7 @@ radiance_cache<glm::vec3> trained_cache(std::uint32_t depth) {
   while (true) {
     for (int i = 0; i < 100000; ++i) {
       const auto s =
-          est.begin(region_point(rng, size), {0, 0, 1}, iso, {rng.next_float(), rng.next_float()});
+          est.begin(region_point(rng, size), {0, 0, 1}, iso, {rng.next_float(), rng.next_float(), rng.next_float()});
       est.finish(s, field(s.direction()), rec);
     }
     const auto leaf = cache.leaf_at(glm::vec3(-1.0f) + 0.5f * size);
@@ -60,9 +60,9 @@ void BM_inscatter_vertex(benchmark::State& state) {
   pcg32 rng(2, 2);
   const float size = 2.0f / float(1u << depth) * 2.0f;
   std::vector<glm::vec3> points(4096);
-  std::vector<glm::vec2> us(4096);
+  std::vector<glm::vec3> us(4096);
   for (auto& p : points) p = region_point(rng, size);
-  for (auto& u : us) u = {rng.next_float(), rng.next_float()};
+  for (auto& u : us) u = {rng.next_float(), rng.next_float(), rng.next_float()};
   std::size_t i = 0;
   for (auto _ : state) {
     const std::size_t j = i++ & 4095;
@@ -86,9 +86,10 @@ void BM_step_vertex(benchmark::State& state) {
   const float size = 2.0f / float(1u << depth) * 2.0f;
   const glm::vec3 dir = glm::normalize(glm::vec3(0.3f, 0.4f, 0.8f));
   std::size_t i = 0;
-  std::vector<glm::vec3> points(4096), us(4096);
+  std::vector<glm::vec3> points(4096);
+  std::vector<glm::vec4> us(4096);
   for (auto& p : points) p = region_point(rng, size);
-  for (auto& u : us) u = {rng.next_float(), rng.next_float(), rng.next_float()};
+  for (auto& u : us) u = {rng.next_float(), rng.next_float(), rng.next_float(), rng.next_float()};
   for (auto _ : state) {
     const std::size_t j = i++ & 4095;
     const auto s = est.begin(points[j], dir, 0.7f, 0.25f, phase, us[j]);

@@ -60,7 +60,7 @@ std::vector<double> study(field_kind f, const options& opt, const std::vector<lo
     glm::dvec3 sum(0.0);
     std::size_t next = 0;
     for (long i = 1; i <= opt.max_n; ++i) {
-      const auto s = est.begin(x, wo, iso, {rng.next_float(), rng.next_float()});
+      const auto s = est.begin(x, wo, iso, {rng.next_float(), rng.next_float(), rng.next_float()});
       const float nz =
           opt.noise > 0.0f ? 1.0f + opt.noise * (2.0f * rng.next_float() - 1.0f) : 1.0f;
       sum += glm::dvec3(est.finish(s, smc_test::field(f, s.direction()) * nz, rec));

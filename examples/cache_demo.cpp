@@ -51,7 +51,7 @@ run_result run(std::uint64_t seed, int samples, double threshold, int max_refine
     // is0_cv0: uniform direction, weight 1 / pdf = 4π, integrand L / 4π.
     const glm::vec3 mc = field(uniform_sphere({rng.next_float(), rng.next_float()}));
     // is1_cv2: G + (f - g) / p from one snapshot, then the record (Fig. 2).
-    const auto s = cache.sample({rng.next_float(), rng.next_float()});
+    const auto s = cache.sample({rng.next_float(), rng.next_float(), rng.next_float()});
     const glm::vec3 G = cache.mean();
     const glm::vec3 g = cache.radiance(s.direction) * smc::inv_four_pi;
     const glm::vec3 L = field(s.direction);

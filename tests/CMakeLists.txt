@@ -16,6 +16,8 @@ set(SMC_TESTS
   test_phase
   test_radiance_cache
   test_estimator
+  test_ray_estimator
+  test_spectrum
   test_recorder
   test_serialize
   test_robustness

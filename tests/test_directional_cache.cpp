@@ -68,7 +68,7 @@ smc_test::chi2_result samples_follow_pdf(const directional_cache<glm::vec3>& cac
   // rounding of a cell edge, which st → ω → st can move across it
   std::uint64_t mismatches = 0;
   for (int n = 0; n < samples; ++n) {
-    const auto s = cache.sample({rng.next_float(), rng.next_float()});
+    const auto s = cache.sample({rng.next_float(), rng.next_float(), rng.next_float()});
     observed[cell_of_direction(s.direction, bins)] += 1.0;
     mismatches += std::uint64_t(!(std::abs(cache.pdf(s.direction) - s.pdf) <= 1e-5f * s.pdf));
   }
@@ -117,6 +117,50 @@ TEST_CASE("samples follow pdf() for a learned, peaked q", "[directional_cache]")
   CHECK(mismatch <= 1e-4);
 }
 
+TEST_CASE("2^15 cells, q over 10 decades: cells and in-cell positions follow pdf() (chi2)",
+          "[directional_cache]") {
+  // Two precision defects this catches: (1) a cell whose q is below half an ulp of the prefix
+  // before it was never drawn while cell_pdf() said otherwise; (2) the in-cell position came
+  // from the remainder of the number that chose the cell, which in a low-share cell has only a
+  // few distinct values (here about 8 for the cells below 1e-6 of the total).
+  const grid_shape g{256, 128};
+  directional_cache<glm::vec3> cache(g);
+  pcg32 rng(35, 7);
+  for (std::uint32_t k = 0; k < g.cells(); ++k) {
+    const float q = float(std::pow(10.0, -10.0 * rng.next_double()));
+    cache.record<cv_order::none>(cell_centre_direction(k, g), glm::vec3(q));
+  }
+  REQUIRE_FALSE(cache.uses_uniform_pdf());
+  const int samples = 4000000;
+  std::vector<double> cells(g.cells(), 0.0), expected(g.cells());
+  std::vector<double> in_cell(16 * 16, 0.0);  // (s, t) inside the low-share cells
+  double in_cell_draws = 0.0;
+  for (int n = 0; n < samples; ++n) {
+    const auto s = cache.sample({rng.next_float(), rng.next_float(), rng.next_float()});
+    cells[s.cell] += 1.0;
+    if (cache.cell_pdf(s.cell) / float(g.cells()) * four_pi < 1e-6f) {
+      const float fs = s.st.x * float(g.width) - float(s.cell % g.width);
+      const float ft = s.st.y * float(g.height) - float(s.cell / g.width);
+      const auto bs = std::min<std::size_t>(15, std::size_t(fs * 16.0f));
+      const auto bt = std::min<std::size_t>(15, std::size_t(ft * 16.0f));
+      in_cell[bt * 16 + bs] += 1.0;
+      in_cell_draws += 1.0;
+    }
+  }
+  for (std::uint32_t k = 0; k < g.cells(); ++k) {
+    REQUIRE(cache.cell_pdf(k) > 0.0f);
+    expected[k] = samples * double(cache.cell_pdf(k)) * g.cell_solid_angle();
+  }
+  const auto res = smc_test::chi2_test(cells, expected);
+  INFO("cells: chi2 " << res.statistic << " dof " << res.dof << " pooled " << res.pooled_bins);
+  CHECK(res.impossible == 0);
+  CHECK(res.p_value >= smc_test::test_alpha);
+  REQUIRE(in_cell_draws >= 2000.0);
+  const auto pos = smc_test::chi2_test(in_cell, std::vector<double>(256, in_cell_draws / 256.0));
+  INFO("in-cell positions: " << in_cell_draws << " draws, chi2 " << pos.statistic);
+  CHECK(pos.p_value >= smc_test::test_alpha);
+}
+
 TEST_CASE("a wrong pdf fails the chi2 test (the test can fail)", "[directional_cache]") {
   // Sampling cache A and scoring against cache B (a slightly different q) must be detected.
   pcg32 rng(33, 3);
@@ -128,7 +172,7 @@ TEST_CASE("a wrong pdf fails the chi2 test (the test can fail)", "[directional_c
   std::vector<double> observed(bins.cells(), 0.0), expected(bins.cells());
   const int samples = 400000;
   for (int n = 0; n < samples; ++n)
-    observed[cell_of_direction(a.sample({rng.next_float(), rng.next_float()}).direction, bins)] +=
+    observed[cell_of_direction(a.sample({rng.next_float(), rng.next_float(), rng.next_float()}).direction, bins)] +=
         1.0;
   for (std::uint32_t k = 0; k < bins.cells(); ++k)
     expected[k] = samples * double(b.pdf(cell_centre_direction(k, bins))) * bins.cell_solid_angle();
@@ -167,10 +211,13 @@ TEST_CASE("refine() keeps mean() and pdf(w) as functions of w", "[directional_ca
   CHECK(glm::length(cache.mean() - before.mean()) <= 1e-6f * glm::length(before.mean()));
   CHECK(cache.mean_counter() == before.mean_counter());
   CHECK(cache.counter_sum() == 4 * before.counter_sum());
+  // up to the rounding the tree adds to tiny cells (partial_sum_tree: an interval is at least
+  // one ulp of the prefix before it, ≤ 2^-23 of the total), the same function of ω
+  const float floor = std::ldexp(1.0f, -23) * float(cache.cells()) * inv_four_pi;
   for (int n = 0; n < 20000; ++n) {
     const glm::vec3 w = uniform_sphere(rng);
     const float a = cache.pdf(w), b = before.pdf(w);
-    CHECK(std::abs(a - b) <= 1e-5f * b);
+    CHECK(std::abs(a - b) <= 1e-5f * b + floor);
   }
 }
 
@@ -268,7 +315,7 @@ TEST_CASE("huge finite radiance does not overflow", "[directional_cache]") {
   const glm::vec3 m = cache.mean();
   CHECK((std::isfinite(m.x) && std::isfinite(m.y)));
   for (int n = 0; n < 100; ++n) {
-    const auto s = cache.sample({rng.next_float(), rng.next_float()});
+    const auto s = cache.sample({rng.next_float(), rng.next_float(), rng.next_float()});
     CHECK(s.pdf > 0.0f);
     CHECK(std::isfinite(s.pdf));
     const glm::vec3 g = cache.radiance(s.direction);
@@ -285,7 +332,7 @@ TEST_CASE("uniform sampling while some q is 0", "[directional_cache]") {
   pcg32 rng(39, 9);
   int col1 = 0;
   for (int n = 0; n < 10000; ++n) {
-    const auto s = cache.sample({rng.next_float(), rng.next_float()});
+    const auto s = cache.sample({rng.next_float(), rng.next_float(), rng.next_float()});
     CHECK(s.pdf == Approx(inv_four_pi));
     col1 += int(s.cell == 1);
   }
@@ -309,4 +356,25 @@ TEST_CASE("a float (mono) cache works the same way", "[directional_cache]") {
     integral += double(cache.pdf(cell_centre_direction(k, q))) * q.cell_solid_angle();
   CHECK(std::abs(integral - 1.0) <= 1e-5);
   CHECK(cache.mean() < 0.5f);
+}
+
+TEST_CASE("learning stays correct at 10^8 records into one cell", "[directional_cache]") {
+  // With the weight 1/(C + 1) in float, once C ≳ 10^6 a record within 2^-24·C of c rounds away;
+  // with a skewed L only the large deviations registered and c drifted upwards without bound.
+  // Beyond the learning window (2^14 records) the averages are exponential moving averages:
+  // c and q then fluctuate around E[L] and E|L - g̃| with standard deviation σ/√(2·2^14).
+  directional_cache<float> cache({2, 1});
+  pcg32 rng(36, 8);
+  const double mu = 1.0;  // L exponential with mean 1: E[L] = 1, and with g̃ = 0, E|L| = 1
+  bool accepted = true;
+  for (int n = 0; n < 100000000; ++n) {
+    const float L = float(-mu * std::log1p(-double(rng.next_float())));
+    accepted &= cache.record_in_cell(0, L, 0.0f);
+  }
+  CHECK(accepted);
+  const double sd = mu / std::sqrt(2.0 * double(directional_cache<float>::learning_window));
+  INFO("c " << cache.coefficient(0) << " q " << cache.pdf_coefficient(0) << " sd " << sd);
+  CHECK(cache.counter(0) == 100000000u);
+  CHECK(std::abs(double(cache.coefficient(0)) - mu) <= 6.0 * sd);
+  CHECK(std::abs(double(cache.pdf_coefficient(0)) - mu) <= 6.0 * sd);
 }

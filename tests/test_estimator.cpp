@@ -111,7 +111,7 @@ batch_stat run_inscatter(field_kind f, const Phase& phase, const glm::vec3& wo, 
   for (int i = 0; i < n; ++i) {
     if (stage > 0) staged[0].begin_path(std::uint64_t(i));
     const glm::vec3 x = fixed_point ? glm::vec3(0.1f, 0.2f, 0.3f) : random_point(rng);
-    const auto s = est.begin(x, wo, phase, {rng.next_float(), rng.next_float()});
+    const auto s = est.begin(x, wo, phase, {rng.next_float(), rng.next_float(), rng.next_float()});
     const glm::vec3 L =
         smc_test::field(f, s.direction()) * (1.0f + noise * (2.0f * rng.next_float() - 1.0f));
     const glm::vec3 v = stage > 0 ? est.finish(s, L, staged[0]) : est.finish(s, L, rec);
@@ -173,7 +173,8 @@ TEMPLATE_TEST_CASE("ray-marching step estimates are unbiased for the discretised
         std::uint64_t transmitted = 0;
         for (int i = 0; i < n; ++i) {
           const auto s = est.begin(random_point(rng), dir, k_t, k_s, phase,
-                                   {rng.next_float(), rng.next_float(), rng.next_float()});
+                                   {rng.next_float(), rng.next_float(), rng.next_float(),
+                                    rng.next_float()});
           transmitted += !s.scattered;
           const glm::vec3 L = smc_test::field(f, s.direction()) * (2.0f * rng.next_float());
           stat.add(glm::dot(glm::dvec3(est.finish(s, L, rec)) - exact, kChannelWeights));
@@ -205,9 +206,9 @@ TEST_CASE("negative deeper estimates are used as they are, and stay unbiased", "
   std::uint64_t negative = 0;
   for (int i = 0; i < n; ++i) {
     const auto outer =
-        est.begin(random_point(rng), {0, 0, 1}, iso, {rng.next_float(), rng.next_float()});
+        est.begin(random_point(rng), {0, 0, 1}, iso, {rng.next_float(), rng.next_float(), rng.next_float()});
     const auto inner =
-        est.begin(random_point(rng), -outer.direction(), iso, {rng.next_float(), rng.next_float()});
+        est.begin(random_point(rng), -outer.direction(), iso, {rng.next_float(), rng.next_float(), rng.next_float()});
     const float noise = 1.0f + 4.0f * (rng.next_float() - 0.5f);  // in [-1, 3), mean 1
     const glm::vec3 deeper = est.finish(inner, smc_test::field(f, inner.direction()) * noise, rec);
     negative += deeper.x < 0.0f;
@@ -254,7 +255,7 @@ TEST_CASE("non-finite L is not recorded, is counted, and finish() stays finite",
   const isotropic_phase iso;
   for (int i = 0; i < 20000; ++i) {  // learn something first
     const auto s =
-        est.begin(random_point(rng), {0, 0, 1}, iso, {rng.next_float(), rng.next_float()});
+        est.begin(random_point(rng), {0, 0, 1}, iso, {rng.next_float(), rng.next_float(), rng.next_float()});
     est.finish(s, smc_test::field(field_kind::lobe, s.direction()), rec);
   }
   const auto before = cache.stats();
@@ -262,11 +263,12 @@ TEST_CASE("non-finite L is not recorded, is counted, and finish() stays finite",
   const float nan = std::numeric_limits<float>::quiet_NaN();
   const float inf = std::numeric_limits<float>::infinity();
   for (const glm::vec3 bad : {glm::vec3(nan, 0, 0), glm::vec3(0, inf, 0), glm::vec3(0, 0, -inf)}) {
-    const auto s = est.begin({0.1f, 0.2f, 0.3f}, {0, 0, 1}, iso, {0.3f, 0.7f});
+    const auto s = est.begin({0.1f, 0.2f, 0.3f}, {0, 0, 1}, iso, {0.3f, 0.7f, 0.5f});
     const glm::vec3 v = est.finish(s, bad, rec);
     CHECK((std::isfinite(v.x) && std::isfinite(v.y) && std::isfinite(v.z)));
     CHECK(v == s.G);  // documented: the snapshot's G
-    const auto t = step.begin({0.1f, 0.2f, 0.3f}, {0, 1, 0}, 0.5f, 0.4f, iso, {0.2f, 0.5f, 0.5f});
+    const auto t =
+        step.begin({0.1f, 0.2f, 0.3f}, {0, 1, 0}, 0.5f, 0.4f, iso, {0.2f, 0.5f, 0.5f, 0.5f});
     const glm::vec3 w = step.finish(t, bad, rec);
     CHECK(w == t.G);
   }
@@ -295,7 +297,7 @@ TEST_CASE("begin() allocates nothing", "[estimator]") {
   const henyey_greenstein hg(0.3f);
   for (int i = 0; i < 50000; ++i) {
     const auto s =
-        est.begin(random_point(rng), {0, 0, 1}, hg, {rng.next_float(), rng.next_float()});
+        est.begin(random_point(rng), {0, 0, 1}, hg, {rng.next_float(), rng.next_float(), rng.next_float()});
     est.finish(s, smc_test::field(field_kind::smooth, s.direction()), rec);
   }
   REQUIRE(cache.stats().splits > 0);
@@ -303,9 +305,10 @@ TEST_CASE("begin() allocates nothing", "[estimator]") {
   float sink = 0.0f;
   for (int i = 0; i < 10000; ++i) {
     const auto s =
-        est.begin(random_point(rng), {0, 0, 1}, hg, {rng.next_float(), rng.next_float()});
+        est.begin(random_point(rng), {0, 0, 1}, hg, {rng.next_float(), rng.next_float(), rng.next_float()});
     const auto t = step.begin(random_point(rng), {0, 1, 0}, 0.5f, 0.4f, hg,
-                              {rng.next_float(), rng.next_float(), rng.next_float()});
+                              {rng.next_float(), rng.next_float(), rng.next_float(),
+                               rng.next_float()});
     sink += s.pdf + t.pdf;
   }
   CHECK(g_allocations.load() == before);
@@ -320,7 +323,7 @@ TEST_CASE("the callback wrapper equals begin + trace + finish", "[estimator]") {
   pcg32 rng(8000, 16);
   for (int i = 0; i < 5000; ++i) {
     const glm::vec3 x = random_point(rng);
-    const glm::vec2 u{rng.next_float(), rng.next_float()};
+    const glm::vec3 u{rng.next_float(), rng.next_float(), rng.next_float()};
     auto trace = [](const glm::vec3&, const glm::vec3& w) {
       return smc_test::field(field_kind::lobe, w);
     };
@@ -334,4 +337,49 @@ TEST_CASE("the callback wrapper equals begin + trace + finish", "[estimator]") {
     REQUIRE(glm::length(affine - v2) <= 1e-4f * (1.0f + glm::length(v2)));
   }
   CHECK(a.stats().splits == b.stats().splits);
+}
+
+TEST_CASE("a vertex view's pdf(w) is the density its sample() draws with (chi2)", "[estimator]") {
+  // The defensive mixture (1 - ε)·p_cache + ε·p_HG of a learned, peaked leaf, against the
+  // view's own pdf integrated over a fine (s, t) histogram; and pdf(ω) at each sampled ω equals
+  // the sample's pdf (the sample_x / x_pdf pair a renderer's MIS weights rely on).
+  radiance_cache<glm::vec3> cache(test_config(16.0));
+  const inscatter_estimator<is1_cv2> est(cache, 0.25f);
+  immediate_recorder<> rec(cache);
+  const henyey_greenstein hg(0.6f);
+  const glm::vec3 wo = glm::normalize(glm::vec3(0.3f, 0.2f, -0.9f));
+  pcg32 rng(9000, 17);
+  const glm::vec3 x(0.3f, -0.4f, 0.2f);
+  for (int i = 0; i < 100000; ++i) {
+    const auto s = est.begin(random_point(rng) * 0.05f + x, wo, hg,
+                             {rng.next_float(), rng.next_float(), rng.next_float()});
+    est.finish(s, smc_test::field(field_kind::lobe, s.direction()), rec);
+  }
+  const auto view = est.view(x, wo, hg);
+  REQUIRE_FALSE(view.leaf().uniform());
+  const grid_shape bins{128, 64};
+  std::vector<double> observed(bins.cells(), 0.0), expected(bins.cells(), 0.0);
+  const int samples = 1000000;
+  std::uint64_t mismatch = 0;
+  for (int i = 0; i < samples; ++i) {
+    const auto s = view.sample({rng.next_float(), rng.next_float(), rng.next_float()});
+    observed[cell_of_direction(s.direction, bins)] += 1.0;
+    mismatch += !(std::abs(view.pdf(s.direction) - s.pdf) <= 1e-4f * s.pdf);
+  }
+  // the mixture's density integrated per bin on a 4 × 4 sub-grid (the HG part is smooth)
+  double total = 0.0;
+  for (std::uint32_t b = 0; b < bins.cells(); ++b) {
+    for (int k = 0; k < 16; ++k) {
+      const glm::vec2 st = sample_cell_st(b, bins, {(float(k % 4) + 0.5f) / 4.0f,
+                                                    (float(k / 4) + 0.5f) / 4.0f});
+      expected[b] += double(view.pdf(st_to_direction(st))) * bins.cell_solid_angle() / 16.0;
+    }
+    total += expected[b];
+  }
+  CHECK(std::abs(total - 1.0) <= 2e-3);
+  for (auto& e : expected) e *= samples / total;
+  const auto res = smc_test::chi2_test(observed, expected);
+  INFO("chi2 " << res.statistic << " dof " << res.dof << " pdf mismatches " << mismatch);
+  CHECK(res.p_value >= smc_test::test_alpha);
+  CHECK(double(mismatch) <= 1e-4 * samples);
 }

@@ -6,6 +6,7 @@
 #include <catch2/catch.hpp>
 
 #include <cmath>
+#include <cstdint>
 #include <limits>
 #include <vector>
 
@@ -68,27 +69,74 @@ TEMPLATE_TEST_CASE("sampling frequencies follow the leaf values (chi2)", "[parti
     for (double v : value) tot += v;
     const int samples = 200000;
     std::vector<double> observed(n, 0.0), expected(n);
-    std::vector<double> remap_hist(10, 0.0);
     for (int s = 0; s < samples; ++s) {
       const auto r = tree.sample(T(rng.next_float()));
       REQUIRE(r.leaf < n);
-      REQUIRE(r.remapped_u >= T(0));
-      REQUIRE(r.remapped_u < T(1));
+      REQUIRE(r.probability == tree.probability(r.leaf));  // the sample reports its own pdf
       observed[r.leaf] += 1.0;
-      remap_hist[std::min<std::size_t>(9, std::size_t(r.remapped_u * T(10)))] += 1.0;
     }
+    double sum_p = 0.0;
     for (std::uint32_t i = 0; i < n; ++i) {
-      expected[i] = samples * value[i] / tot;
+      expected[i] = samples * double(tree.probability(i));
+      sum_p += double(tree.probability(i));
       CHECK(std::abs(double(tree.probability(i)) - value[i] / tot) <= 1e-5);
+      CHECK((value[i] > 0.0) == (tree.probability(i) > T(0)));
     }
+    CHECK(std::abs(sum_p - 1.0) <= 1e-5);
     const auto res = smc_test::chi2_test(observed, expected);
     INFO("n = " << n << ", chi2 = " << res.statistic << ", dof = " << res.dof);
     CHECK(res.impossible == 0);
     CHECK(res.p_value >= smc_test::test_alpha);
-    // the remapped u is uniform on [0, 1)
-    const auto ru = smc_test::chi2_test(remap_hist, std::vector<double>(10, samples / 10.0));
-    CHECK(ru.p_value >= smc_test::test_alpha);
   }
+}
+
+TEMPLATE_TEST_CASE("a leaf far below the prefix before it keeps a non-empty interval",
+                   "[partial_sum_tree]", tree_f1, tree_f4, tree_f8, tree_f3) {
+  // With round-to-nearest prefixes, 1e-9 after 1 added nothing (1 + 1e-9 == 1 in float): the
+  // leaf was never drawn while its density said otherwise. Rounded up, its interval is at
+  // least one ulp of the prefix, so some u draw it, as often as probability() says.
+  TestType tree(4);
+  const float v[4] = {1.0f, 1e-9f, 1.0f, 2.0f};
+  for (std::uint32_t i = 0; i < 4; ++i) tree.set(i, v[i]);
+  const double p = double(tree.probability(1));
+  REQUIRE(p > 0.0);
+  // every float u in [0.2 - 0.02, 0.2 + 0.02] (x = u·total crosses 1 near u = 0.25·…)
+  const float lo = float(double(tree.probability(0)) - 0.02),
+              hi = float(double(tree.probability(0)) + 0.02);
+  double measure = 0.0;  // the u-measure of the draws of leaf 1
+  for (float u = lo; u < hi; u = std::nextafter(u, 1.0f))
+    if (tree.sample(u).leaf == 1) measure += double(std::nextafter(u, 1.0f) - u);
+  INFO("probability " << p << ", measure of u drawing it " << measure);
+  CHECK(measure > 0.0);
+  CHECK(measure <= 4.0 * p);  // a few u-steps: the interval is about one float step wide
+}
+
+TEST_CASE("samples follow probability() at 2^15 leaves with q spread over 12 decades (chi2)",
+          "[partial_sum_tree]") {
+  // Log-uniform values from 1e-12 to 1: many leaves are tiny next to the prefix before them.
+  // The test pools the bins whose expected count is below 5 (their union still has to match),
+  // and fails on any draw of a leaf whose probability is 0.
+  const std::uint32_t n = 1u << 15;
+  tree_f4 tree(n);
+  pcg32 rng(21, 5);
+  for (std::uint32_t i = 0; i < n; ++i) tree.set(i, float(std::pow(10.0, -12.0 * rng.next_double())));
+  const int samples = 4000000;
+  std::vector<double> observed(n, 0.0), expected(n);
+  for (int s = 0; s < samples; ++s) {
+    const auto r = tree.sample(rng.next_float());
+    observed[r.leaf] += 1.0;
+  }
+  double sum_p = 0.0;
+  for (std::uint32_t i = 0; i < n; ++i) {
+    expected[i] = samples * double(tree.probability(i));
+    sum_p += double(tree.probability(i));
+    REQUIRE(tree.probability(i) > 0.0f);
+  }
+  CHECK(std::abs(sum_p - 1.0) <= 1e-4);
+  const auto res = smc_test::chi2_test(observed, expected);
+  INFO("chi2 = " << res.statistic << ", dof = " << res.dof << ", pooled " << res.pooled_bins);
+  CHECK(res.impossible == 0);
+  CHECK(res.p_value >= smc_test::test_alpha);
 }
 
 TEMPLATE_TEST_CASE("zero leaves are never drawn, even at the edges of u", "[partial_sum_tree]",

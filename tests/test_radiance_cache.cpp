@@ -5,8 +5,38 @@
 
 #include <glm/geometric.hpp>
 
+#include <atomic>
 #include <cmath>
+#include <cstdlib>
 #include <limits>
+#include <new>
+#include <utility>
+
+// Counts heap allocations (a move must make none). Sanitizer builds replace operator new
+// themselves, so there the count is not available (the release run checks it).
+#if defined(__SANITIZE_ADDRESS__) || defined(__SANITIZE_THREAD__)
+#define SMC_TEST_COUNTS_ALLOCATIONS 0
+#elif defined(__has_feature)
+#if __has_feature(address_sanitizer) || __has_feature(thread_sanitizer)
+#define SMC_TEST_COUNTS_ALLOCATIONS 0
+#endif
+#endif
+#ifndef SMC_TEST_COUNTS_ALLOCATIONS
+#define SMC_TEST_COUNTS_ALLOCATIONS 1
+#endif
+#if defined(__GNUC__) && !defined(__clang__)
+#pragma GCC diagnostic ignored "-Wmismatched-new-delete"
+#endif
+static std::atomic<std::uint64_t> g_allocations{0};
+#if SMC_TEST_COUNTS_ALLOCATIONS
+void* operator new(std::size_t n) {
+  ++g_allocations;
+  if (void* p = std::malloc(n ? n : 1)) return p;
+  throw std::bad_alloc();
+}
+void operator delete(void* p) noexcept { std::free(p); }
+void operator delete(void* p, std::size_t) noexcept { std::free(p); }
+#endif
 
 using namespace smc;
 
@@ -45,6 +75,13 @@ radiance_cache_config config(double threshold, std::uint32_t depth = 8,
   c.max_depth = depth;
   c.memory_budget = budget;
   return c;
+}
+
+// Allocations an empty cache's constructor makes (the target of the move assignment).
+std::uint64_t g_allocations_of_fresh_cache() {
+  const std::uint64_t a = g_allocations.load();
+  radiance_cache<glm::vec3> fresh(config(32));
+  return g_allocations.load() - a;
 }
 }  // namespace
 
@@ -213,4 +250,80 @@ TEST_CASE("invalid configurations throw with a clear message", "[radiance_cache]
   c = {};
   c.memory_budget = 16;
   CHECK_THROWS_WITH(radiance_cache<glm::vec3>(c), Catch::Contains("memory_budget"));
+}
+
+TEST_CASE("moving a cache allocates nothing and keeps its snapshot valid", "[radiance_cache]") {
+  pcg32 rng(70, 1);
+  radiance_cache<glm::vec3> cache(config(32));
+  feed(cache, rng, 40000, true);
+  REQUIRE(cache.stats().splits > 10);
+  const auto before = cache.stats();
+  const std::uint64_t n0 = g_allocations.load();
+  radiance_cache<glm::vec3> moved(std::move(cache));  // construction
+  radiance_cache<glm::vec3> target(config(32));
+  const std::uint64_t n1 = g_allocations.load();
+  target = std::move(moved);  // assignment
+  const std::uint64_t n2 = g_allocations.load();
+  if (SMC_TEST_COUNTS_ALLOCATIONS) {
+    CHECK(n1 - n0 == g_allocations_of_fresh_cache());
+    CHECK(n2 == n1);
+  }
+  CHECK(target.stats().nodes == before.nodes);
+  CHECK(target.stats().bytes == before.bytes);
+  // the snapshot still points at the moved leaves: queries through it agree with the leaves
+  for (int i = 0; i < 2000; ++i) {
+    const glm::vec3 x = clustered_point(rng);
+    const auto v = target.view(x);
+    const auto& leaf = target.leaf(v.node());
+    REQUIRE(target.is_leaf(v.node()));
+    CHECK(v.mean() == leaf.mean());
+    const glm::vec3 w = uniform_sphere(rng);
+    CHECK(v.pdf(w) == leaf.pdf(w));
+    CHECK(v.control<cv_order::linear>(w) == leaf.radiance(w));
+  }
+  // and a copy rebuilds its own
+  const radiance_cache<glm::vec3> copy = target;
+  const glm::vec3 x(0.1f, -0.2f, 0.3f);
+  CHECK(&copy.view(x).mean() != &target.view(x).mean());
+  CHECK(copy.view(x).mean() == target.view(x).mean());
+}
+
+TEST_CASE("the snapshot agrees with the octree and the leaves", "[radiance_cache]") {
+  pcg32 rng(71, 1);
+  radiance_cache<glm::vec3> cache(config(32, 6));
+  feed(cache, rng, 60000, true);
+  REQUIRE(cache.stats().depth >= 3);
+  const auto& snap = cache.snapshot();
+  for (int i = 0; i < 20000; ++i) {
+    const glm::vec3 x = clustered_point(rng);
+    const std::uint32_t n = snap.locate(x);
+    REQUIRE(snap.is_leaf(n));
+    // the grid start and the descent agree with the octree (away from a splitting plane by
+    // more than float rounding, which these random points are)
+    CHECK(n == cache.tree().locate(x).leaf);
+    CHECK(snap.mean(n) == cache.leaf(n).mean());
+    for (std::uint32_t level = 0; level < 4; ++level) {
+      const std::uint32_t m = snap.locate(x, level);
+      CHECK(m == cache.tree().locate_at_level(x, level));
+    }
+  }
+  // an inner node's G is the mean of its children's
+  for (std::uint32_t n = 0; n < cache.tree().node_count(); ++n) {
+    if (cache.tree().is_leaf(n)) continue;
+    glm::dvec3 sum(0.0);
+    for (std::uint32_t c = 0; c < 8; ++c) sum += glm::dvec3(snap.mean(cache.tree().at(n).first_child + c));
+    CHECK(glm::length(glm::dvec3(snap.mean(n)) - sum / 8.0) <= 1e-6 * (1.0 + glm::length(sum)));
+  }
+  // immediate records keep it current: a refreshed snapshot equals a rebuilt one
+  feed(cache, rng, 5000, true);
+  const radiance_cache<glm::vec3> rebuilt = cache;  // a copy rebuilds from scratch
+  for (int i = 0; i < 5000; ++i) {
+    const glm::vec3 x = clustered_point(rng);
+    const std::uint32_t n = cache.snapshot().locate(x);
+    CHECK(cache.snapshot().mean(n) == rebuilt.snapshot().mean(n));
+    CHECK(cache.snapshot().summary(n).residual_m2 == rebuilt.snapshot().summary(n).residual_m2);
+    const std::uint32_t p = cache.tree().at(n).parent;
+    CHECK(glm::length(cache.snapshot().mean(p) - rebuilt.snapshot().mean(p)) <=
+          1e-6f * (1.0f + glm::length(rebuilt.snapshot().mean(p))));
+  }
 }

@@ -42,7 +42,7 @@ radiance_cache<glm::vec3> learn(unsigned threads, unsigned merge_threads, int st
           const glm::vec3 x =
               glm::vec3(rng.next_float(), rng.next_float(), rng.next_float()) * 2.0f - 1.0f;
           for (int depth = 0; depth < 2; ++depth) {  // two records per path
-            const auto s = est.begin(x, {0, 0, 1}, iso, {rng.next_float(), rng.next_float()});
+            const auto s = est.begin(x, {0, 0, 1}, iso, {rng.next_float(), rng.next_float(), rng.next_float()});
             est.finish(s, smc_test::field(smc_test::field_kind::lobe, s.direction()), buffers[t]);
           }
         }
@@ -92,7 +92,7 @@ TEST_CASE("a stage's queries see one immutable cache (threads)", "[recorder]") {
       pcg32 rng(i, 9);
       const glm::vec3 x =
           glm::vec3(rng.next_float(), rng.next_float(), rng.next_float()) * 2.0f - 1.0f;
-      out[i] = est.begin(x, {0, 0, 1}, iso, {rng.next_float(), rng.next_float()}).pdf;
+      out[i] = est.begin(x, {0, 0, 1}, iso, {rng.next_float(), rng.next_float(), rng.next_float()}).pdf;
     }
   };
   std::thread t1(query, std::ref(a)), t2(query, std::ref(b));
@@ -107,7 +107,7 @@ TEST_CASE("staged recorder buffers, counts rejections and clears", "[recorder]")
   std::vector<staged_recorder<glm::vec3>> buffers(1);
   const isotropic_phase iso;
   buffers[0].begin_path(7);
-  const auto s = est.begin({0, 0, 0}, {0, 0, 1}, iso, {0.5f, 0.5f});
+  const auto s = est.begin({0, 0, 0}, {0, 0, 1}, iso, {0.5f, 0.5f, 0.5f});
   est.finish(s, glm::vec3(1.0f), buffers[0]);
   est.finish(s, glm::vec3(std::numeric_limits<float>::quiet_NaN()), buffers[0]);
   REQUIRE(buffers[0].records().size() == 1);
@@ -121,4 +121,50 @@ TEST_CASE("staged recorder buffers, counts rejections and clears", "[recorder]")
   CHECK(cache.stats().rejected_records == 1);
   CHECK(buffers[0].records().empty());
   CHECK(buffers[0].peak_records() == 1);
+}
+
+TEST_CASE("a record kept across a merge in which its leaf split is stale, counted, dropped",
+          "[recorder]") {
+  radiance_cache<glm::vec3> cache(config());
+  const inscatter_estimator<is1_cv2> est(cache);
+  const isotropic_phase iso;
+  pcg32 rng(11, 3);
+  std::vector<staged_recorder<glm::vec3>> kept(1), current(1);
+  kept[0].begin_path(0);
+  for (int i = 0; i < 10; ++i) {  // records for the unrefined root, held back
+    const auto s = est.begin({0.5f, 0.5f, 0.5f}, {0, 0, 1}, iso,
+                             {rng.next_float(), rng.next_float(), rng.next_float()});
+    est.finish(s, glm::vec3(100.0f), kept[0]);
+  }
+  REQUIRE(kept[0].records()[0].leaf == 0);
+  // a stage that makes the root split
+  for (int i = 0; i < 200; ++i) {
+    current[0].begin_path(std::uint64_t(i) + 1);
+    const glm::vec3 x = glm::vec3(rng.next_float(), rng.next_float(), rng.next_float()) * 2.0f - 1.0f;
+    const auto s = est.begin(x, {0, 0, 1}, iso, {rng.next_float(), rng.next_float(), rng.next_float()});
+    est.finish(s, smc_test::field(smc_test::field_kind::smooth, s.direction()), current[0]);
+  }
+  merge_stage(cache, current);
+  REQUIRE(cache.stats().splits > 0);
+  REQUIRE_FALSE(cache.is_leaf(0));
+  const auto before = cache.stats();
+  const glm::vec3 g_before = cache.leaf(cache.leaf_at({0.5f, 0.5f, 0.5f})).mean();
+  const auto summary = merge_stage(cache, kept);
+  CHECK(summary.stale == 10);
+  CHECK(summary.records == 0);
+  CHECK(cache.stats().stale_records == before.stale_records + 10);
+  CHECK(cache.stats().records == before.records);
+  CHECK(cache.leaf(cache.leaf_at({0.5f, 0.5f, 0.5f})).mean() == g_before);  // nothing landed
+  // a record whose leaf did not split is still applied after a later merge
+  std::vector<staged_recorder<glm::vec3>> late(1);
+  late[0].begin_path(1000);
+  const auto s = est.begin({0.5f, 0.5f, 0.5f}, {0, 0, 1}, iso, {0.2f, 0.4f, 0.6f});
+  est.finish(s, glm::vec3(1.0f), late[0]);
+  std::vector<staged_recorder<glm::vec3>> empty(1);
+  merge_stage(cache, empty);  // a merge in between that splits nothing
+  CHECK(merge_stage(cache, late).records == 1);
+}
+
+TEST_CASE("a staged record is 48 bytes for RGB float", "[recorder]") {
+  CHECK(sizeof(staged_record<glm::vec3>) == 48);
 }

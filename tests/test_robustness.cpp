@@ -47,10 +47,11 @@ TEST_CASE("huge finite radiance: finite estimates and a finite cache", "[robustn
     const glm::vec3 x =
         glm::vec3(rng.next_float(), rng.next_float(), rng.next_float()) * 2.0f - 1.0f;
     const float big = (i % 3 == 0 ? 1e38f : (i % 3 == 1 ? -1e38f : 3.4e38f));
-    const auto s = est.begin(x, {0, 0, 1}, hg, {rng.next_float(), rng.next_float()});
+    const auto s = est.begin(x, {0, 0, 1}, hg, {rng.next_float(), rng.next_float(), rng.next_float()});
     REQUIRE(finite3(est.finish(s, glm::vec3(big, -big, 1.0f), rec)));
     const auto t = step.begin(x, {1, 0, 0}, 0.5f, 0.4f, hg,
-                              {rng.next_float(), rng.next_float(), rng.next_float()});
+                              {rng.next_float(), rng.next_float(), rng.next_float(),
+                               rng.next_float()});
     REQUIRE(finite3(step.finish(t, glm::vec3(-big, big, 0.5f), rec)));
   }
   CHECK(cache.stats().splits > 0);
@@ -65,15 +66,15 @@ TEST_CASE("degenerate directions are normalised or rejected, never out of range"
   const henyey_greenstein hg(0.3f);
   // non-unit ω_o: the same estimate as the normalised direction
   const glm::vec3 w = glm::normalize(glm::vec3(0.3f, -0.2f, 0.9f));
-  const auto a = est.begin({0, 0, 0}, w, hg, {0.4f, 0.6f});
+  const auto a = est.begin({0, 0, 0}, w, hg, {0.4f, 0.6f, 0.5f});
   for (float scale : {1e-3f, 1e3f, 1.000001f}) {
-    const auto b = est.begin({0, 0, 0}, w * scale, hg, {0.4f, 0.6f});
+    const auto b = est.begin({0, 0, 0}, w * scale, hg, {0.4f, 0.6f, 0.5f});
     CHECK(glm::length(b.wi - a.wi) <= 1e-5f);
     CHECK(std::abs(b.pdf - a.pdf) <= 1e-4f * a.pdf);
   }
   // zero or NaN ω_o: +z, finite results
   for (const glm::vec3 bad : {glm::vec3(0.0f), glm::vec3(kNaN, 0, 1), glm::vec3(kInf, 0, 0)}) {
-    const auto s = est.begin({0, 0, 0}, bad, hg, {0.4f, 0.6f});
+    const auto s = est.begin({0, 0, 0}, bad, hg, {0.4f, 0.6f, 0.5f});
     CHECK(finite3(s.wi));
     CHECK(std::isfinite(s.pdf));
     CHECK(s.pdf > 0.0f);
@@ -98,7 +99,7 @@ TEST_CASE("positions outside, on faces and corners, and NaN", "[robustness]") {
   for (int i = 0; i < 30000; ++i) {  // refine first
     const glm::vec3 x =
         glm::vec3(rng.next_float(), rng.next_float(), rng.next_float()) * 2.0f - 1.0f;
-    const auto s = est.begin(x, {0, 0, 1}, iso, {rng.next_float(), rng.next_float()});
+    const auto s = est.begin(x, {0, 0, 1}, iso, {rng.next_float(), rng.next_float(), rng.next_float()});
     est.finish(s, smc_test::field(smc_test::field_kind::smooth, s.direction()), rec);
   }
   REQUIRE(cache.stats().splits > 0);
@@ -110,7 +111,7 @@ TEST_CASE("positions outside, on faces and corners, and NaN", "[robustness]") {
   for (const glm::vec3& x : points) {
     const bool out = !(x.x >= -1 && x.x <= 1 && x.y >= -1 && x.y <= 1 && x.z >= -1 && x.z <= 1);
     outside += out;
-    const auto s = est.begin(x, {0, 0, 1}, iso, {0.3f, 0.3f});
+    const auto s = est.begin(x, {0, 0, 1}, iso, {0.3f, 0.3f, 0.3f});
     CHECK(cache.is_leaf(s.leaf));
     CHECK(finite3(est.value(s, glm::vec3(1.0f))));
   }

@@ -65,9 +65,10 @@ void put_f32(std::string& s, std::size_t at, float f) {
   std::memcpy(&v, &f, 4);
   put_u32(s, at, v);
 }
-// Offsets in the format (serialize.hpp): header 8 + 12, config 24 + 8 + 4 + 8, counters 40,
-// counts 24 → nodes start at 128; a node is 16 bytes.
-constexpr std::size_t kNodes = 8 + 12 + 24 + 8 + 4 + 8 + 40 + 24;
+// Offsets in the format (serialize.hpp, version 2): header 8 + 12, config 24 + 8 + 4 + 4 + 8,
+// counters 40, counts 24 → nodes start at 132; a node is 16 bytes; a leaf's header 17.
+constexpr std::size_t kNodes = 8 + 12 + 24 + 8 + 4 + 4 + 8 + 40 + 24;
+constexpr std::size_t kLeafHeader = 4 + 4 + 1 + 4 + 4;
 }  // namespace
 
 TEST_CASE("save then load gives identical stats and queries", "[serialize]") {
@@ -89,7 +90,7 @@ TEST_CASE("save then load gives identical stats and queries", "[serialize]") {
   for (int i = 0; i < 20000; ++i) {
     const glm::vec3 x =
         glm::vec3(rng.next_float(), rng.next_float(), rng.next_float()) * 2.0f - 1.0f;
-    const glm::vec2 u{rng.next_float(), rng.next_float()};
+    const glm::vec3 u{rng.next_float(), rng.next_float(), rng.next_float()};
     const auto sa = ea.begin(x, {0, 0, 1}, iso, u), sb = eb.begin(x, {0, 0, 1}, iso, u);
     same &= sa.wi == sb.wi && sa.pdf == sb.pdf && sa.G == sb.G && sa.g_radiance == sb.g_radiance;
     const glm::vec3 w = st_to_direction({rng.next_float(), rng.next_float()});
@@ -186,9 +187,9 @@ TEST_CASE("hostile files with a valid checksum are rejected", "[serialize]") {
   s = file;
   for (int i = 0; i < 8; ++i) s[kNodes - 8 + std::size_t(i)] = char(0x7f);  // cell count
   expect(s, "counts exceed");
-  // values: the first leaf's first cell (after all nodes, then W, H, uniform)
+  // values: the first leaf's first cell (after all nodes, then W, H, uniform, residual moment)
   const std::size_t nodes = cache.tree().nodes().size();
-  const std::size_t cell0 = kNodes + 16 * nodes + 9;
+  const std::size_t cell0 = kNodes + 16 * nodes + kLeafHeader;
   s = file;
   put_f32(s, cell0, std::numeric_limits<float>::quiet_NaN());  // c.x
   expect(s, "non-finite");
@@ -198,6 +199,12 @@ TEST_CASE("hostile files with a valid checksum are rejected", "[serialize]") {
   s = file;
   put_u32(s, kNodes + 16 * nodes, 4);  // the first leaf's width: resolution ≠ depth
   expect(s, "shape");
+  s = file;
+  put_f32(s, kNodes + 16 * nodes + 9, -1.0f);  // the first leaf's residual moment
+  expect(s, "residual moment");
+  s = file;
+  put_u32(s, 8 + 12 + 24 + 8 + 4, 40);  // max directional depth in the stored configuration
+  expect(s, "max_directional_depth");
   s = file;
   put_u32(s, 8 + 12 + 24 + 8, 100);  // max depth in the stored configuration
   expect(s, "max_depth");

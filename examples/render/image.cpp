@@ -2,6 +2,8 @@
 
 #include <png.h>
 
+#include <algorithm>
+
 #include <cmath>
 #include <cstdio>
 #include <cstring>
@@ -128,6 +130,34 @@ image side_by_side(const std::vector<image>& images, int gap) {
     x0 += im.width + gap;
   }
   return out;
+}
+
+double reference::rmse(const image& img) const {
+  if (img.width != mean.width || img.height != mean.height)
+    throw std::runtime_error("reference: image sizes differ");
+  double s = 0.0;
+  for (std::size_t i = 0; i < img.pixels.size(); ++i)
+    for (int c = 0; c < 3; ++c) {
+      const double d = double(img.pixels[i][c]) - double(mean.pixels[i][c]);
+      s += d * d;
+    }
+  const double mse = s / (3.0 * double(img.pixels.size()));
+  return std::sqrt(std::max(0.0, mse - noise_mse));
+}
+
+reference load_reference(const std::string& path) {
+  reference ref;
+  ref.mean = read_pfm(path);
+  std::string stem = path;
+  if (stem.size() > 4 && stem.compare(stem.size() - 4, 4, ".pfm") == 0)
+    stem.resize(stem.size() - 4);
+  if (std::ifstream(stem + "_stderr.pfm")) {
+    ref.standard_error = read_pfm(stem + "_stderr.pfm");
+    for (const auto& p : ref.standard_error.pixels)
+      ref.noise_mse += (double(p.x) * p.x + double(p.y) * p.y + double(p.z) * p.z) / 3.0;
+    ref.noise_mse /= double(ref.standard_error.pixels.size());
+  }
+  return ref;
 }
 
 }  // namespace render

@@ -35,4 +35,14 @@ image enlarge(const image& img, int k);
 // Images side by side with a gap (equal heights).
 image side_by_side(const std::vector<image>& images, int gap = 4);
 
+// A reference image with its per-pixel standard error (scenes.md's error metric).
+struct reference {
+  image mean, standard_error;  // standard_error may be empty (no noise to remove)
+  double noise_mse = 0.0;      // mean over pixels and channels of standard_error²
+  // sqrt(max(0, mean((img - ref)²) - noise_mse)): the RMSE with the reference's noise removed.
+  double rmse(const image& img) const;
+};
+// Reads PATH (a .pfm) and PATH's "_stderr.pfm" sibling if it exists.
+reference load_reference(const std::string& path);
+
 }  // namespace render

@@ -5,13 +5,12 @@
 //   ray_march   (B, eq. 8-9): steps of optical depth `optical_step`; the scattering point in a
 //              step is drawn ∝ e^{-σ_t s} on [0, Δ]; one new ray per step over the 1 + 4π
 //              domain; every step records.
-//   ray_cv      (C, method.md §8): per segment [0, d] in the medium, with T = e^{-σ_t d},
-//              T·L_b + α·G'_ray + α(1 - T)·(L̂_i(x) - G'(x)), G'_ray the exact integral of a
-//              piecewise-constant G' over the octree pieces the segment crosses (the leaves,
-//              or the nodes at ray_cv_level: a coarser G' bounds the traversal cost), the
-//              distance forced ∝ σ_t e^{-σ_t t} on [0, d], L̂_i the in-scatter SMC estimate.
-//              Russian roulette on the residual, survival α(1 - T), keeps the recursion
-//              finite and unbiased.
+//   ray_cv      (C, method.md §8): smc::ray_estimator on every segment in the medium:
+//              T·L_b + W·∫G' + (W/s)·Σ_j (L̂_i(x_j) - G'(x_j)), W = α(1 - T), the forced
+//              points stratified along the segment, s continuations in expectation chosen by
+//              the splitting policy (smc/splitting.hpp): roulette (s = W, the default),
+//              efficiency (EARS-style, from the leaves' residual moments and the pixel's
+//              variance and cost, which the renderer passes as a pixel_guide).
 // Paths are cut after max_bounces scattering events (1000 by default: never reached on the
 // testbed, documented as the only approximation).
 #pragma once
@@ -20,6 +19,7 @@
 
 #include <smc/estimator.hpp>
 #include <smc/random.hpp>
+#include <smc/ray_estimator.hpp>
 
 #include <algorithm>
 #include <cmath>
@@ -29,6 +29,7 @@
 namespace render {
 
 enum class estimator_kind { free_flight, ray_march, ray_cv };
+enum class splitting_kind { roulette, efficiency };
 
 inline const char* estimator_name(estimator_kind k) {
   return k == estimator_kind::free_flight
@@ -49,22 +50,37 @@ inline bool parse_estimator(const std::string& s, estimator_kind& k) {
 
 struct integrator_settings {
   estimator_kind kind = estimator_kind::ray_cv;
-  float optical_step = 0.3f;  // ray-march step Δ·σ_t
-  float defensive = 0.1f;     // ε of the is1 mixture (1 - ε)·p_cache + ε·p_phase
-  // ray-cv: the octree level of the ray control variate's piecewise-constant G' (below it,
-  // a node stands for its subtree by a fixed representative leaf); -1: the leaves themselves.
+  float optical_step = 0.3f;               // ray-march step Δ·σ_t
+  float defensive = smc::default_defensive;  // ε of the is1 mixture (1 - ε)·p_cache + ε·p_phase
+  // ray-cv: G' through K knots along the ray (knots > 0), or (knots = 0) piecewise constant
+  // on the octree nodes; either reads the nodes at ray_cv_level (-1: the leaves)
+  int knots = 4;
   int ray_cv_level = -1;
+  splitting_kind splitting = splitting_kind::roulette;
+  float camera_split = 1.0f;  // roulette: s = camera_split·W on the camera segment
+  float s_min = 0.05f, s_max = 4.0f;  // efficiency: the clamp of s
   int max_bounces = 1000;
+};
+
+// What the efficiency policy needs to know about the pixel a path belongs to (renderer.hpp
+// keeps it from the previous passes): the variance and cost of one of its samples, and the
+// cost of one continuation with everything below it (costs in segments).
+struct pixel_guide {
+  float variance = 0.0f;  // 0: unknown (the roulette policy is used)
+  float cost = 1.0f;
+  float continuation_cost = 1.0f;
 };
 
 // Per-thread counters, merged after each pass.
 struct path_stats {
   std::uint64_t paths = 0;
   std::uint64_t vertices = 0;  // estimator queries (collisions, steps, forced scatterings)
+  std::uint64_t segments = 0;  // ray-cv: segments estimated (camera rays included)
   float max_weight = 0.0f;     // largest Φ/p seen (the importance weight vs. the phase function)
   void merge(const path_stats& o) {
     paths += o.paths;
     vertices += o.vertices;
+    segments += o.segments;
     max_weight = std::max(max_weight, o.max_weight);
   }
 };
@@ -81,11 +97,23 @@ class integrator {
         cache_(cache),
         settings_(s),
         inscatter_(cache, s.defensive),
-        step_(cache, s.defensive) {}
+        step_(cache, s.defensive),
+        ray_(cache, ray_config(s)) {}
+
+  static smc::ray_cv_config ray_config(const integrator_settings& s) {
+    smc::ray_cv_config c;
+    c.defensive = s.defensive;
+    c.control = s.knots > 0 ? smc::ray_cv_config::control_kind::knots
+                            : smc::ray_cv_config::control_kind::octree;
+    if (s.knots > 0) c.knots = std::uint32_t(s.knots);
+    c.level = s.ray_cv_level < 0 ? ~std::uint32_t(0) : std::uint32_t(s.ray_cv_level);
+    return c;
+  }
 
   // Radiance arriving at r.o from direction r.d (i.e. along the ray, towards its origin).
   template <typename Recorder>
-  glm::vec3 radiance(const ray& r, smc::pcg32& rng, Recorder& rec, path_stats& st) const {
+  glm::vec3 radiance(const ray& r, smc::pcg32& rng, Recorder& rec, path_stats& st,
+                     const pixel_guide& guide = {}) const {
     ++st.paths;
     switch (settings_.kind) {
       case estimator_kind::free_flight:
@@ -94,13 +122,11 @@ class integrator {
         return march_ray(r, rng, rec, st, 0);
       case estimator_kind::ray_cv:
       default:
-        return ray_cv(r, rng, rec, st, 0);
+        return ray_cv(r, rng, rec, st, 0, 1.0f, guide);
     }
   }
 
  private:
-  static constexpr bool uses_cv = Strategy::control_variate != smc::cv_order::none;
-
   float exp_sample(smc::pcg32& rng) const {
     return -std::log1p(-rng.next_float()) / scene_.sigma_t;
   }
@@ -123,8 +149,7 @@ class integrator {
     if (!(t < t1)) return scene_.background(r.d);
     if (bounce >= settings_.max_bounces) return glm::vec3(0.0f);
     const glm::vec3 x = r.o + t * r.d;
-    const glm::vec2 u{rng.next_float(), rng.next_float()};
-    const auto s = inscatter_.begin(x, -r.d, phase_, u);
+    const auto s = inscatter_.begin(x, -r.d, phase_, next3(rng));
     note(st, s);
     const glm::vec3 L = free_flight({x, s.direction()}, rng, rec, st, bounce + 1);
     inscatter_.record(s, L, rec);
@@ -147,7 +172,7 @@ class integrator {
     const float k_t = std::exp(-scene_.sigma_t * len);
     const float k_s = (1.0f - k_t) * scene_.albedo;
     const glm::vec3 x = r.o + (t + std::min(truncated_exp_sample(rng, 1.0f - k_t), len)) * r.d;
-    const glm::vec3 u{rng.next_float(), rng.next_float(), rng.next_float()};
+    const glm::vec4 u{rng.next_float(), rng.next_float(), rng.next_float(), rng.next_float()};
     const auto s = step_.begin(x, r.d, k_t, k_s, phase_, u);
     note(st, s);
     glm::vec3 L(0.0f);
@@ -159,46 +184,46 @@ class integrator {
     return step_.value(s, L);
   }
 
-  // C: the ray control variate with forced scattering.
+  // C: the ray control variate (smc::ray_estimator) on the segment inside the box. beta is
+  // the factor of this segment's estimate in the pixel.
   template <typename Rec>
-  glm::vec3 ray_cv(const ray& r, smc::pcg32& rng, Rec& rec, path_stats& st, int bounce) const {
+  glm::vec3 ray_cv(const ray& r, smc::pcg32& rng, Rec& rec, path_stats& st, int bounce,
+                   float beta, const pixel_guide& guide) const {
     float t0, t1;
     if (!scene_.clip(r, t0, t1)) return scene_.background(r.d);
-    const float sigma = scene_.sigma_t, alpha = scene_.albedo;
-    const float T = std::exp(-sigma * (t1 - t0));
-    const float t = t0 + std::min(truncated_exp_sample(rng, 1.0f - T), t1 - t0);
-    const glm::vec3 x = r.o + t * r.d;
+    ++st.segments;
     const glm::vec2 u{rng.next_float(), rng.next_float()};
-    // G_ray = Σ over the pieces of G' crossed: G'·(e^{-σ(t_in - t0)} - e^{-σ(t_out - t0)}), with
-    // G' the mean of the leaf (or, above ray_cv_level, of the node's representative leaf)
-    glm::vec3 g_ray(0.0f), g_at_x(0.0f);
-    const auto& tree = cache_.tree();
-    const std::uint32_t level =
-        settings_.ray_cv_level < 0 ? ~0u : std::uint32_t(settings_.ray_cv_level);
-    auto piece_mean = [&](std::uint32_t node) {
-      return cache_.leaf(tree.first_leaf_below(node)).mean();
-    };
-    if constexpr (uses_cv) {
-      float e_in = 1.0f;  // e^{-σ(t_in - t0)}, carried from one piece to the next
-      tree.for_each_node_along(r.o, r.d, t0, t1, level, [&](float, float b, std::uint32_t node) {
-        const float e_out = std::exp(-sigma * (b - t0));
-        g_ray += piece_mean(node) * (e_in - e_out);
-        e_in = e_out;
-      });
-      g_at_x = piece_mean(tree.locate_at_level(x, level));
+    smc::ray_segment<glm::vec3> seg;
+    if (settings_.splitting == splitting_kind::efficiency && guide.variance > 0.0f) {
+      smc::efficiency_splitting policy;
+      policy.throughput = beta;
+      policy.pixel_variance = guide.variance;
+      policy.pixel_cost = guide.cost;
+      policy.continuation_cost = guide.continuation_cost;
+      policy.s_min = settings_.s_min;
+      policy.s_max = settings_.s_max;
+      seg = ray_.begin(r.o, r.d, t0, t1, scene_.sigma_t, scene_.albedo, policy, u);
+    } else {
+      // roulette on the residual (s = W), or s = camera_split·W on the camera segment
+      const float k = bounce == 0 ? settings_.camera_split : 1.0f;
+      seg = ray_.begin(r.o, r.d, t0, t1, scene_.sigma_t, scene_.albedo,
+                       [k](const smc::ray_segment<glm::vec3>& sg) { return k * sg.weight; }, u);
     }
-    // same state as G_ray: no record reaches the cache between the two
-    const auto s = inscatter_.begin(x, -r.d, phase_, u);
-    note(st, s);
-    const glm::vec3 result = T * scene_.background(r.d) + alpha * g_ray;
-    // Russian roulette on the residual (f - g)/p, not on L: the coin's variance then shrinks
-    // with the residual as the cache learns. Survival q = α(1 - T), weight α(1 - T)/q = 1.
-    const float q = alpha * (1.0f - T);
-    if (!(bounce < settings_.max_bounces && rng.next_float() < q)) return result;
-    const glm::vec3 L = ray_cv({x, s.direction()}, rng, rec, st, bounce + 1);
-    inscatter_.record(s, L, rec);
-    // the in-scatter estimate of L_i(x) minus the G' that G_ray integrated at x
-    return result + (inscatter_.value(s, L) - g_at_x);
+    glm::vec3 result = seg.base(scene_.background(r.d));
+    if (bounce >= settings_.max_bounces) return result;
+    for (std::uint32_t j = 0; j < seg.continuations; ++j) {
+      const auto c = ray_.scatter(seg, j, phase_, next3(rng));
+      note(st, c.scatter);
+      const glm::vec3 L =
+          ray_cv({c.position(), c.direction()}, rng, rec, st, bounce + 1, beta * c.weight(), guide);
+      result += ray_.finish(c, L, rec);
+    }
+    return result;
+  }
+
+  static glm::vec3 next3(smc::pcg32& rng) {
+    const float a = rng.next_float(), b = rng.next_float();
+    return {a, b, rng.next_float()};
   }
 
   const testbed& scene_;
@@ -207,6 +232,7 @@ class integrator {
   smc::isotropic_phase phase_;
   smc::inscatter_estimator<Strategy> inscatter_;
   smc::step_estimator<Strategy> step_;
+  smc::ray_estimator<Strategy> ray_;
 };
 
 }  // namespace render

@@ -40,13 +40,32 @@ int main(int argc, char** argv) {
       ->check(CLI::IsMember({"free-flight", "ray-march", "ray-cv"}));
   app.add_option("--step", settings.optical_step, "ray-march optical step")
       ->check(CLI::Range(1e-3f, 10.0f));
-  app.add_option("--ray-cv-level", settings.ray_cv_level, "ray-cv: octree level of G' (-1: leaves)")
+  app.add_option("--knots", settings.knots,
+                 "ray-cv: G' through this many knots along the ray (0: piecewise constant on the "
+                 "octree nodes of --ray-cv-level)")
+      ->check(CLI::Range(0, 8));
+  app.add_option("--ray-cv-level", settings.ray_cv_level,
+                 "ray-cv: the octree level G' reads (-1: the leaves)")
       ->check(CLI::Range(-1, 12));
+  std::string splitting = "roulette";
+  app.add_option("--splitting", splitting,
+                 "ray-cv continuations: roulette (s = W) | efficiency (EARS-style, from the "
+                 "leaves' residual moments and each pixel's variance and cost)")
+      ->check(CLI::IsMember({"roulette", "efficiency"}));
+  app.add_option("--camera-split", settings.camera_split,
+                 "roulette: s = this x W on the camera segment (splitting above 1/W)")
+      ->check(CLI::Range(0.0f, 8.0f));
+  app.add_option("--s-max", settings.s_max, "efficiency: the largest s")->check(CLI::Range(0.0f, 8.0f));
   app.add_option("--defensive", settings.defensive, "is1 mixture weight of phase sampling")
       ->check(CLI::Range(0.0f, 1.0f));
   app.add_option("--threshold", threshold, "refinement criterion T (mean record counter)")
       ->check(CLI::Range(1.0, 1e12));
   app.add_option("--max-depth", max_depth, "octree depth bound")->check(CLI::Range(0u, 12u));
+  std::uint32_t max_dir_depth = 12;
+  app.add_option("--max-directional-depth", max_dir_depth,
+                 "depth after which splits are spatial only (directional resolution capped at "
+                 "2^(d+1) x 2^d)")
+      ->check(CLI::Range(0u, 12u));
   app.add_option("--budget-mb", budget_mb, "cache memory budget in MiB")
       ->check(CLI::PositiveNumber);
   app.add_option("--seed", seed, "random seed");
@@ -62,6 +81,10 @@ int main(int argc, char** argv) {
   app.add_option("--load-cache", load_cache, "warm-start from a saved cache")
       ->check(CLI::ExistingFile);
   app.add_flag("--quiet", quiet, "no progress bar");
+  std::string reference;
+  app.add_option("--reference", reference,
+                 "print the RMSE against this PFM (its standard error REF_stderr.pfm beside it is "
+                 "subtracted when present)");
   CLI11_PARSE(app, argc, argv);
   if (spp == 0 && time_budget == 0.0) spp = 16;
 
@@ -79,9 +102,12 @@ int main(int argc, char** argv) {
     opt.stage_spp = stage_spp;
     if (!render::parse_estimator(estimator, settings.kind))
       throw std::invalid_argument("bad --estimator");
+    settings.splitting = splitting == "efficiency" ? render::splitting_kind::efficiency
+                                                   : render::splitting_kind::roulette;
     opt.integrator = settings;
     opt.cache.threshold = threshold;
     opt.cache.max_depth = max_depth;
+    opt.cache.max_directional_depth = max_dir_depth;
     opt.cache.memory_budget = std::size_t(budget_mb * 1024.0 * 1024.0);
     render::render_session session(scene, opt);
     if (!load_cache.empty()) session.load_cache(load_cache);
@@ -98,6 +124,11 @@ int main(int argc, char** argv) {
     if (!save_cache.empty()) session.save_cache(save_cache);
     if (!png.empty()) render::write_png(img, png);
 
+    if (!reference.empty()) {
+      const render::reference ref = render::load_reference(reference);
+      std::printf("RMSE %.4e against %s (reference noise %.2e removed)\n", ref.rmse(img),
+                  reference.c_str(), std::sqrt(ref.noise_mse));
+    }
     const auto& st = session.stats();
     const double secs = session.seconds();
     session.end_stage();  // the records of a last, partial stage

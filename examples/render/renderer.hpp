@@ -1,5 +1,6 @@
-// A progressive render of the testbed: passes of one sample per pixel, over tiles on
-// std::threads, into per-pixel sums; the cache (if the strategy uses one) learns online:
+// A progressive render of the testbed: passes of one sample per pixel, over tiles on a
+// persistent thread pool, into per-pixel sums; the cache (if the strategy uses one) learns
+// online:
 //   staged (default): each thread buffers its records; after every stage_spp passes they are
 //     merged in key order (smc::merge_stage). Any thread count gives the same image.
 //   immediate: the paper's exact online updates, one thread.
@@ -9,6 +10,7 @@
 #include "image.hpp"
 #include "integrator.hpp"
 #include "scene.hpp"
+#include "thread_pool.hpp"
 
 #include <smc/estimator.hpp>
 #include <smc/random.hpp>
@@ -56,7 +58,9 @@ class render_session {
         opt_(opt),
         camera_{opt.width, opt.height},
         sums_(std::size_t(opt.width) * std::size_t(opt.height), glm::dvec3(0.0)),
-        squares_(sums_.size(), glm::dvec3(0.0)) {
+        squares_(sums_.size(), glm::dvec3(0.0)),
+        variance_(sums_.size(), 0.0f),
+        pool_(std::make_unique<thread_pool>(opt.threads)) {
     if (opt.width <= 0 || opt.height <= 0)
       throw std::invalid_argument("image size must be positive");
     if (opt.threads < 1) throw std::invalid_argument("--threads must be >= 1");
@@ -73,14 +77,14 @@ class render_session {
       uses_cache_ = S::uses_cache;
       auto integ = std::make_shared<integrator<S>>(scene_, *cache_, opt_.integrator);
       trace_ = [this, integ](const ray& r, smc::pcg32& rng, path_stats& st, int thread,
-                             std::uint64_t key) {
+                             std::uint64_t key, const pixel_guide& guide) {
         if (opt_.learning == learning_mode::immediate) {
           smc::immediate_recorder<> rec(*cache_);
-          return integ->radiance(r, rng, rec, st);
+          return integ->radiance(r, rng, rec, st, guide);
         }
         auto& rec = staged_[std::size_t(thread)];
         rec.begin_path(key);
-        return integ->radiance(r, rng, rec, st);
+        return integ->radiance(r, rng, rec, st, guide);
       };
     });
     if (!known) throw std::invalid_argument("unknown strategy '" + opt.strategy + "'");
@@ -95,7 +99,15 @@ class render_session {
     const std::uint64_t pass_seed = mix64(opt_.seed * 0x100000001b3ULL + std::uint64_t(spp_));
     std::vector<path_stats> stats(std::size_t(opt_.threads));
     std::vector<double> pass_sum(std::size_t(opt_.threads), 0.0);
-    auto work = [&](int thread) {
+    // the efficiency policy's costs, in segments + vertices, from the passes so far
+    pixel_guide guide;
+    if (stats_.paths > 0 && stats_.vertices > 0) {
+      const double work = double(stats_.segments + stats_.vertices);
+      guide.cost = float(work / double(stats_.paths));
+      guide.continuation_cost = float((work - double(stats_.paths)) / double(stats_.vertices));
+    }
+    const bool guided = opt_.integrator.splitting == splitting_kind::efficiency && spp_ >= 8;
+    const std::function<void(int)> work = [&](int thread) {
       for (int t; (t = next.fetch_add(1)) < tiles;) {
         const int x0 = (t % tiles_x) * opt_.tile, y0 = (t / tiles_x) * opt_.tile;
         for (int y = y0; y < std::min(y0 + opt_.tile, opt_.height); ++y)
@@ -104,20 +116,22 @@ class render_session {
             smc::pcg32 rng(pass_seed, pixel);  // per pixel and sample: reproducible
             const ray r = camera_.generate(x, y, rng.next_float(), rng.next_float());
             const std::uint64_t key = std::uint64_t(spp_) * sums_.size() + pixel;
-            const glm::dvec3 L(trace_(r, rng, stats[std::size_t(thread)], thread, key));
+            pixel_guide g = guide;
+            g.variance = guided ? variance_[pixel] : 0.0f;
+            const glm::dvec3 L(trace_(r, rng, stats[std::size_t(thread)], thread, key, g));
             sums_[pixel] += L;
             squares_[pixel] += L * L;
+            // the sample variance of recent samples (an exponential window of 64 passes)
+            const double mean = (sums_[pixel].x + sums_[pixel].y + sums_[pixel].z) /
+                                (3.0 * double(spp_ + 1));
+            const double dev = (L.x + L.y + L.z) / 3.0 - mean;
+            const double w = 1.0 / double(std::min(spp_ + 1, 64));
+            variance_[pixel] = float((1.0 - w) * double(variance_[pixel]) + w * dev * dev);
             pass_sum[std::size_t(thread)] += L.x + L.y + L.z;
           }
       }
     };
-    if (opt_.threads == 1) {
-      work(0);
-    } else {
-      std::vector<std::thread> pool;
-      for (int i = 0; i < opt_.threads; ++i) pool.emplace_back(work, i);
-      for (auto& th : pool) th.join();
-    }
+    pool_->run(work);
     for (const auto& s : stats) stats_.merge(s);
     double total = 0.0;
     for (double v : pass_sum) total += v;
@@ -133,7 +147,10 @@ class render_session {
     std::size_t records = 0;
     for (const auto& b : staged_) records += b.records().size();
     peak_stage_records_ = std::max(peak_stage_records_, records);
-    if (uses_cache_) smc::merge_stage(*cache_, staged_, unsigned(opt_.threads));
+    if (uses_cache_) {
+      smc::merge_stage(*cache_, staged_, unsigned(opt_.threads), *pool_);
+      for (auto& b : staged_) b.reserve(records);  // the next stage buffers without allocating
+    }
   }
   // Most records buffered in one stage, and the bytes one takes.
   std::size_t peak_stage_records() const { return peak_stage_records_; }
@@ -194,8 +211,12 @@ class render_session {
   std::unique_ptr<smc::radiance_cache<glm::vec3>> cache_;
   std::vector<smc::staged_recorder<glm::vec3>> staged_;
   std::size_t peak_stage_records_ = 0;
-  std::function<glm::vec3(const ray&, smc::pcg32&, path_stats&, int, std::uint64_t)> trace_;
+  std::function<glm::vec3(const ray&, smc::pcg32&, path_stats&, int, std::uint64_t,
+                          const pixel_guide&)>
+      trace_;
   std::vector<glm::dvec3> sums_, squares_;
+  std::vector<float> variance_;  // per pixel: the recent variance of one sample's channel mean
+  std::unique_ptr<thread_pool> pool_;
   std::vector<double> pass_means_;
   path_stats stats_;
   bool uses_cache_ = false;

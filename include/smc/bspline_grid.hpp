@@ -61,32 +61,47 @@ class bspline_grid {
       if (row == shape_.height - 1) add_to(row_sum_[1], c, delta);
     }
     coeffs_[k] = value;
+    refresh_derived(row == 0, row == shape_.height - 1);
   }
 
-  // Mean of all coefficients = G for the isotropic phase function, O(1).
-  Spectrum mean() const { return scaled(sum_, inv_size_); }
+  // Mean of all coefficients = G for the isotropic phase function, O(1) (kept as a spectrum
+  // next to the exact double sum it is rounded from).
+  const Spectrum& mean() const { return mean_; }
 
   // Polar values P_0 (t = 0) and P_1 (t = 1).
-  Spectrum polar_value(int pole) const {
+  const Spectrum& polar_value(int pole) const {
     assert(pole == 0 || pole == 1);
-    return scaled(row_sum_[pole], 1.0 / double(shape_.width));
+    return polar_[pole];
   }
 
   // g̃ at st for the given order (order none returns 0).
   template <cv_order Order>
   Spectrum evaluate(const glm::vec2& st) const {
-    if constexpr (Order == cv_order::none) {
-      return traits::zero();
-    } else if constexpr (Order == cv_order::constant) {
-      return coeffs_[cell_of(st, shape_)];
-    } else {
-      return evaluate_linear(st);
-    }
+    return evaluate_raw<Order>(coeffs_.data(), shape_, polar_[0], polar_[1], st);
   }
 
   // Order-1 (bilinear) reconstruction.
   Spectrum evaluate_linear(const glm::vec2& st) const {
-    const std::uint32_t W = shape_.width, H = shape_.height;
+    return bilinear_at(coeffs_.data(), shape_, polar_[0], polar_[1], st);
+  }
+
+  // g̃ of order `Order` from raw grid data (coefficients, shape, polar values): the one
+  // implementation behind evaluate() and the query snapshot (snapshot.hpp).
+  template <cv_order Order>
+  static Spectrum evaluate_raw(const Spectrum* coeffs, grid_shape shape, const Spectrum& p0,
+                               const Spectrum& p1, const glm::vec2& st) {
+    if constexpr (Order == cv_order::none) {
+      return traits::zero();
+    } else if constexpr (Order == cv_order::constant) {
+      return coeffs[cell_of(st, shape)];
+    } else {
+      return bilinear_at(coeffs, shape, p0, p1, st);
+    }
+  }
+
+  static Spectrum bilinear_at(const Spectrum* coeffs, grid_shape shape, const Spectrum& p0,
+                              const Spectrum& p1, const glm::vec2& st) {
+    const std::uint32_t W = shape.width, H = shape.height;
     // s: periodic knots at (i + ½)/W; u ∈ [-½, W - ½).
     const float u = clamp01(st.x) * float(W) - 0.5f;
     std::uint32_t i0 = W - 1;
@@ -98,18 +113,21 @@ class bspline_grid {
     }
     const std::uint32_t i1 = i0 + 1 == W ? 0 : i0 + 1;
     fu = clamp01(fu);
+    auto row_lerp = [&](std::uint32_t row) {
+      const Spectrum* r = coeffs + std::size_t(row) * W;
+      return lerp(r[i0], r[i1], fu);
+    };
     // t: knots 0 (P_0), (j + ½)/H, 1 (P_1).
     const float th = clamp01(st.y) * float(H);
     if (th < 0.5f)  // between P_0 and row 0: weight 0 at the pole, 1 at the knot
-      return lerp(polar_value(0), row_lerp(0, i0, i1, fu), 2.0f * th);
+      return lerp(p0, row_lerp(0), 2.0f * th);
     if (th > float(H) - 0.5f)  // between row H-1 and P_1
-      return lerp(row_lerp(H - 1, i0, i1, fu), polar_value(1),
-                  clamp01(2.0f * (th - (float(H) - 0.5f))));
-    if (H == 1) return row_lerp(0, i0, i1, fu);
+      return lerp(row_lerp(H - 1), p1, clamp01(2.0f * (th - (float(H) - 0.5f))));
+    if (H == 1) return row_lerp(0);
     const float v = th - 0.5f;  // ∈ [0, H - 1]
     std::uint32_t j0 = std::uint32_t(v);
     j0 = j0 < H - 1 ? j0 : H - 2;
-    return lerp(row_lerp(j0, i0, i1, fu), row_lerp(j0 + 1, i0, i1, fu), clamp01(v - float(j0)));
+    return lerp(row_lerp(j0), row_lerp(j0 + 1), clamp01(v - float(j0)));
   }
 
   // 2W × 2H, each coefficient copied into its four sub-cells: mean() is unchanged.
@@ -140,9 +158,11 @@ class bspline_grid {
         if (row == shape_.height - 1) add_to(row_sum_[1], c, v);
       }
     }
+    refresh_derived(true, true);
   }
 
   std::size_t bytes() const { return coeffs_.capacity() * sizeof(Spectrum); }
+  const Spectrum* data() const { return coeffs_.data(); }
 
  private:
   using wide_traits = spectrum_traits<wide>;
@@ -154,6 +174,11 @@ class bspline_grid {
   static void add_to(wide& w, int c, double v) {
     wide_traits::set(w, c, wide_traits::get(w, c) + v);
   }
+  void refresh_derived(bool first_row, bool last_row) {
+    mean_ = scaled(sum_, inv_size_);
+    if (first_row) polar_[0] = scaled(row_sum_[0], 1.0 / double(shape_.width));
+    if (last_row) polar_[1] = scaled(row_sum_[1], 1.0 / double(shape_.width));
+  }
   static Spectrum scaled(const wide& w, double f) {
     Spectrum s = traits::zero();
     for (int c = 0; c < traits::channels; ++c)
@@ -164,16 +189,14 @@ class bspline_grid {
   static Spectrum lerp(const Spectrum& a, const Spectrum& b, float f) {
     return a * scalar(1.0f - f) + b * scalar(f);
   }
-  Spectrum row_lerp(std::uint32_t row, std::uint32_t i0, std::uint32_t i1, float f) const {
-    const Spectrum* r = &coeffs_[std::size_t(row) * shape_.width];
-    return lerp(r[i0], r[i1], f);
-  }
 
   grid_shape shape_{};
   std::vector<Spectrum> coeffs_;
   wide sum_{};
   wide row_sum_[2]{};
   double inv_size_ = 1.0;
+  Spectrum mean_ = traits::zero();
+  Spectrum polar_[2] = {traits::zero(), traits::zero()};
 };
 
 }  // namespace smc

@@ -5,13 +5,17 @@
 //   q_k : a scalar PDF coefficient ≥ 0, a leaf of a partial_sum_tree,
 //   C_k : a record counter.
 // Queries: sample(u) → (ω, pdf), pdf(ω), radiance(ω) = g̃(ω), mean() = G.
+// The leaf also learns the second moment of its estimators' residuals (record_residual), which
+// roulette and splitting read (splitting.hpp).
 //
 // record(ω, L), exactly as method.md §4:
 //   1. g̃ = the control variate in use at ω, evaluated before the update (bilinear for cv2,
 //      c_k for cv1, 0 for cv0, so that q then learns |L|);
 //   2. r = mean over channels of |L - g̃|;
-//   3. q_k += (r - q_k)/(C_k + 1),  c_k += (L - c_k)/(C_k + 1),  C_k += 1
-//      (weights 1/(C+1) and C/(C+1), computed in double: huge finite values cannot overflow).
+//   3. q_k += (r - q_k)/(n + 1),  c_k += (L - c_k)/(n + 1),  C_k += 1, with n = min(C_k, W)
+//      (the paper's weights 1/(C+1) and C/(C+1) up to the learning window W = 2^14 records;
+//      beyond it an exponential moving average, because a float average cannot resolve the
+//      increment of a record within 2^-24·C of the mean: method.md, "Learning at large counts").
 // Negative finite L is a legitimate record (a deeper vertex's control-variate estimate) and is
 // averaged in unclamped; q uses |L - g̃| ≥ 0. A record with a non-finite L, or a zero or
 // non-finite direction, is rejected, counted (rejected_records()) and changes nothing: the
@@ -46,6 +50,8 @@ class directional_cache {
   using pdf_tree = partial_sum_tree<scalar>;
   using counter_type = std::uint32_t;
 
+  // Records after which the running averages become exponential moving averages.
+  static constexpr counter_type learning_window = counter_type(1) << 14;
   // Cap on a PDF sample r: 2^32 cells of this value still sum to a finite number.
   static constexpr scalar max_pdf_coefficient =
       std::numeric_limits<scalar>::max() / scalar(4294967296.0);
@@ -133,18 +139,27 @@ class directional_cache {
 
   // Density of sample() in solid angle at a direction, and in cell k.
   float pdf(const glm::vec3& w) const { return cell_pdf(cell_of_direction(w, shape())); }
-  float cell_pdf(std::uint32_t k) const {
-    if (uses_uniform_pdf()) return inv_four_pi;
-    return float(tree_.leaf(k) / tree_.total()) * float(cells()) * inv_four_pi;
+  float cell_pdf(std::uint32_t k) const { return cell_pdf_of(tree_, shape(), uses_uniform_pdf(), k); }
+
+  // Draws ω with density pdf(ω) from u ∈ [0, 1)³: u.x picks the cell through the tree, (u.y,
+  // u.z) place (s, t) inside it at full precision.
+  sample_result sample(const glm::vec3& u) const {
+    return sample_of(tree_, shape(), uses_uniform_pdf(), u);
   }
 
-  // Draws ω with density pdf(ω) from u ∈ [0, 1)²: u.x picks the cell through the tree (its
-  // remainder places s inside the cell), u.y places t.
-  sample_result sample(const glm::vec2& u) const {
-    const auto pick =
-        uses_uniform_pdf() ? tree_.sample_uniform(scalar(u.x)) : tree_.sample(scalar(u.x));
-    const glm::vec2 st = sample_cell_st(pick.leaf, shape(), {float(pick.remapped_u), u.y});
-    return {st_to_direction(st), st, cell_pdf(pick.leaf), pick.leaf};
+  // The two functions above on a leaf's raw parts (also used by the query snapshot). The
+  // density is the probability the tree draws the cell with (≈ q_k/Σq, partial_sum_tree).
+  static float cell_pdf_of(const pdf_tree& q, grid_shape shape, bool uniform, std::uint32_t k) {
+    if (uniform) return inv_four_pi;
+    return float(q.probability(k)) * float(shape.cells()) * inv_four_pi;
+  }
+  static sample_result sample_of(const pdf_tree& q, grid_shape shape, bool uniform,
+                                 const glm::vec3& u) {
+    const auto pick = uniform ? q.sample_uniform(scalar(u.x)) : q.sample(scalar(u.x));
+    const float pdf =
+        uniform ? inv_four_pi : float(pick.probability) * float(shape.cells()) * inv_four_pi;
+    const glm::vec2 st = sample_cell_st(pick.leaf, shape, {u.y, u.z});
+    return {st_to_direction(st), st, pdf, pick.leaf};
   }
 
   // Adds a record L in direction w (method.md §4); false (and counted) when rejected.
@@ -155,15 +170,29 @@ class directional_cache {
     return record_in_cell(cell_of(st, shape()), L, grid_.template evaluate<Order>(st));
   }
 
+  // Asks the memory system for what record_in_cell(k, ...) will touch (a hint; no effect on
+  // results): the merge of a stage calls it a few records ahead.
+  void prefetch_cell(std::uint32_t k) const {
+#if defined(__GNUC__) || defined(__clang__)
+    if (k >= cells()) return;
+    __builtin_prefetch(&grid_.coefficient(k), 1);
+    __builtin_prefetch(&counters_[k], 1);
+    tree_.prefetch_leaf(k);
+#else
+    (void)k;
+#endif
+  }
+
   // Adds a record to cell k with the control-variate value g already evaluated (e.g. the g̃
   // an estimator computed at query time, to save a second evaluation).
   bool record_in_cell(std::uint32_t k, const Spectrum& L, const Spectrum& g) {
     assert(k < cells());
     if (!is_finite(L) || !is_finite(g)) return reject();
     const counter_type C = counters_[k];
-    // Step 2-3: running averages c += (L - c)/(C+1), q += (r - q)/(C+1), in the storage
+    const counter_type n = C < learning_window ? C : learning_window;
+    // Step 2-3: running averages c += (L - c)/(n+1), q += (r - q)/(n+1), in the storage
     // precision; in double only when that overflowed (|L|, |c| near the largest float).
-    const scalar weight = scalar(1) / (scalar(C) + scalar(1));
+    const scalar weight = scalar(1) / (scalar(n) + scalar(1));
     const scalar q_old = tree_.leaf(k);
     scalar r = scalar(0);
     for (int ch = 0; ch < traits::channels; ++ch)
@@ -173,7 +202,7 @@ class directional_cache {
     Spectrum c = c_old + (L - c_old) * weight;
     scalar q_new = q_old + (r - q_old) * weight;
     if (!(r <= max_pdf_coefficient) || !is_finite(c)) {
-      const double w = 1.0 / (double(C) + 1.0);
+      const double w = 1.0 / (double(n) + 1.0);
       const double rd = std::min(mean_abs_difference(L, g), double(max_pdf_coefficient));
       q_new = scalar(double(q_old) + (rd - double(q_old)) * w);
       for (int ch = 0; ch < traits::channels; ++ch) {
@@ -188,6 +217,22 @@ class directional_cache {
       ++counter_sum_;
     }
     return true;
+  }
+
+  // The residual second moment its estimators reported (recorder.hpp), a running mean over the
+  // same learning window; 0 before the first report.
+  float residual_second_moment() const { return residual_m2_; }
+  std::uint32_t residual_count() const { return residual_count_; }
+  // Adds one squared residual (finite, ≥ 0; anything else is ignored).
+  void record_residual(float r2) {
+    if (!(r2 >= 0.0f) || !(r2 <= std::numeric_limits<float>::max())) return;
+    const std::uint32_t n = residual_count_ < learning_window ? residual_count_ : learning_window;
+    residual_m2_ += (r2 - residual_m2_) / float(n + 1);
+    if (residual_count_ != std::numeric_limits<std::uint32_t>::max()) ++residual_count_;
+  }
+  void set_residual_moment(float m2, std::uint32_t count) {
+    residual_m2_ = m2 >= 0.0f && std::isfinite(m2) ? m2 : 0.0f;
+    residual_count_ = count;
   }
 
   // 2W × 2H, each cell's c, q and C copied into its four sub-cells: mean() and pdf(ω) as a
@@ -220,6 +265,7 @@ class directional_cache {
       C = std::max<counter_type>(1, C / std::max<counter_type>(d, 1));
       counter_sum_ += C;
     }
+    residual_count_ = residual_count_ / std::max<counter_type>(d, 1);
   }
 
   // Bytes of the allocations behind this cache (capacities), with and without the object.
@@ -255,6 +301,8 @@ class directional_cache {
   std::uint64_t counter_sum_ = 0;
   std::uint64_t rejected_ = 0;
   std::uint32_t zero_q_cells_ = 0;
+  float residual_m2_ = 0.0f;
+  std::uint32_t residual_count_ = 0;
   bool force_uniform_ = false;
 };
 

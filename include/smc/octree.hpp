@@ -61,6 +61,27 @@ struct aabb {
   }
 };
 
+// The point descent shared by the octree and its query snapshot: from node `start`, whose box
+// is `box`, to the node containing p (inside the box) `levels` further down or a shallower
+// leaf. first_child(n) is the index of n's first child, 0 for a leaf (the root is nobody's
+// child).
+template <typename FirstChild>
+std::uint32_t descend_to(const aabb& box, const glm::vec3& p, std::uint32_t levels,
+                         FirstChild&& first_child, std::uint32_t start = 0) {
+  glm::vec3 c = box.centre(), half = 0.5f * box.extent();
+  std::uint32_t n = start;
+  for (std::uint32_t d = 0; d < levels; ++d) {
+    const std::uint32_t child = first_child(n);
+    if (child == 0) break;
+    half *= 0.5f;
+    const std::uint32_t o = std::uint32_t(p.x >= c.x) | (std::uint32_t(p.y >= c.y) << 1) |
+                            (std::uint32_t(p.z >= c.z) << 2);
+    c += glm::vec3(o & 1u ? half.x : -half.x, o & 2u ? half.y : -half.y, o & 4u ? half.z : -half.z);
+    n = child + o;
+  }
+  return n;
+}
+
 template <typename Payload>
 class octree {
  public:
@@ -138,22 +159,38 @@ class octree {
   const std::vector<node>& nodes() const { return nodes_; }
   const std::vector<Payload>& payloads() const { return payloads_; }
 
+  // Copies copy the arrays; moves take them (O(1), no allocation). The atomic counter is
+  // copied by value.
   octree(const octree& o)
       : bounds_(o.bounds_),
         nodes_(o.nodes_),
         payloads_(o.payloads_),
         max_depth_(o.max_depth_),
         outside_(o.outside_.load(std::memory_order_relaxed)) {}
+  octree(octree&& o) noexcept
+      : bounds_(o.bounds_),
+        nodes_(std::move(o.nodes_)),
+        payloads_(std::move(o.payloads_)),
+        max_depth_(o.max_depth_),
+        outside_(o.outside_.load(std::memory_order_relaxed)) {}
   octree& operator=(const octree& o) {
     if (this != &o) {
+      octree copy(o);
+      *this = std::move(copy);
+    }
+    return *this;
+  }
+  octree& operator=(octree&& o) noexcept {
+    if (this != &o) {
       bounds_ = o.bounds_;
-      nodes_ = o.nodes_;
-      payloads_ = o.payloads_;
+      nodes_ = std::move(o.nodes_);
+      payloads_ = std::move(o.payloads_);
       max_depth_ = o.max_depth_;
       outside_.store(o.outside_.load(std::memory_order_relaxed), std::memory_order_relaxed);
     }
     return *this;
   }
+  ~octree() = default;
 
   const aabb& bounds() const { return bounds_; }
   bool is_leaf(index n) const { return nodes_[n].first_child == 0; }
@@ -163,6 +200,12 @@ class octree {
   std::size_t node_count() const { return nodes_.size(); }
   std::size_t leaf_count() const { return payloads_.size(); }
   std::uint64_t outside_points() const { return outside_.load(std::memory_order_relaxed); }
+  // Counts x if it is outside the bounds (or NaN), as locate() does; true if it was.
+  bool count_if_outside(const glm::vec3& x) const {
+    const bool outside = !bounds_.contains(x);
+    if (outside) outside_.fetch_add(1, std::memory_order_relaxed);
+    return outside;
+  }
 
   Payload& payload(index leaf) {
     assert(is_leaf(leaf));
@@ -175,8 +218,7 @@ class octree {
 
   // The leaf containing x, in O(depth).
   location locate(const glm::vec3& x) const {
-    const bool outside = !bounds_.contains(x);
-    if (outside) outside_.fetch_add(1, std::memory_order_relaxed);
+    const bool outside = count_if_outside(x);
     return {descend(outside ? bounds_.clamp(x) : x, ~std::uint32_t(0)), outside};
   }
 
@@ -324,17 +366,7 @@ class octree {
 
   // From the root towards the point p (inside the bounds) down to `level` or a leaf.
   index descend(const glm::vec3& p, std::uint32_t level) const {
-    glm::vec3 c = bounds_.centre(), half = 0.5f * bounds_.extent();
-    index n = root;
-    while (nodes_[n].first_child != 0 && nodes_[n].depth < level) {
-      half *= 0.5f;
-      const std::uint32_t o = std::uint32_t(p.x >= c.x) | (std::uint32_t(p.y >= c.y) << 1) |
-                              (std::uint32_t(p.z >= c.z) << 2);
-      c += glm::vec3(o & 1u ? half.x : -half.x, o & 2u ? half.y : -half.y,
-                     o & 4u ? half.z : -half.z);
-      n = nodes_[n].first_child + o;
-    }
-    return n;
+    return descend_to(bounds_, p, level, [this](index n) { return nodes_[n].first_child; });
   }
 
   aabb bounds_;

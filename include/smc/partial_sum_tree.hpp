@@ -18,13 +18,22 @@
 // drift: the maintained total equals a from-scratch rebuild bit for bit). Values must be finite
 // and ≥ 0 (asserted); in release builds anything else is stored as 0. At total 0, sample() and
 // probability() fall back to the uniform distribution over the N leaves (method.md §4
-// decision: sample uniformly whenever Σq = 0). A zero leaf is never drawn while the total is
-// positive, even where rounding puts x on the edge of a zero subtree.
+// decision: sample uniformly whenever Σq = 0).
+//
+// Exactness (method.md, "Partial-sum tree"): prefixes are sums rounded *up* (add_up), so every
+// positive member gets a non-empty interval however small it is next to the prefix before it
+// (with round-to-nearest, a leaf below half an ulp of that prefix would never be drawn), and a
+// parent's interval always covers its children's. probability(i) is the measure of the set of
+// x = u·total that the descent maps to leaf i, computed with the same arithmetic as sample()
+// (a node's share of its parent's interval beyond its children's total goes to its last
+// positive child, as in the descent), so the density the cache reports is the one it draws
+// with, for every leaf with q > 0. Zero leaves are never drawn while the total is positive.
 #pragma once
 
 #include <cassert>
 #include <cmath>
 #include <cstdint>
+#include <cstring>
 #include <limits>
 #include <type_traits>
 #include <vector>
@@ -42,10 +51,10 @@ class partial_sum_tree {
   static constexpr std::uint32_t fanout = K;
   static constexpr std::uint32_t bucket_size = B;
 
-  // The leaf drawn by sample() and u remapped to [0, 1) inside it, for reuse.
+  // The leaf drawn by sample() and the probability of drawing it (= probability(leaf)).
   struct sample_result {
     std::uint32_t leaf;
-    T remapped_u;
+    T probability;
   };
 
   partial_sum_tree() : partial_sum_tree(1) {}
@@ -110,26 +119,55 @@ class partial_sum_tree {
     }
   }
 
-  // Probability of leaf i: value / total (1/N at total 0).
+  // Probability that sample() draws leaf i (1/N at total 0): O(levels), the same arithmetic
+  // as the descent. ≈ value / total; > 0 for every positive leaf.
   T probability(std::uint32_t i) const {
     assert(i < n_);
     const T tot = total();
-    return tot > T(0) ? leaves_[i] / tot : T(1) / T(n_);
+    if (!(tot > T(0))) return T(1) / T(n_);
+    // the interval of the ancestor at each level, top-down: [lo, lo + span) in that level's x
+    T span = tot;
+    std::uint32_t path[max_levels];
+    std::uint32_t node = i / B;
+    for (std::uint32_t l = 1; l <= levels_; ++l) {
+      path[l] = node;
+      node /= K;
+    }
+    for (std::uint32_t l = levels_; l >= 1; --l) {
+      const std::uint32_t member = path[l] % K;
+      const T* prefix = &sums_[offset_[l] + std::size_t(path[l] / K) * K];
+      span = member_span(prefix, member, span);
+      if (!(span > T(0))) return T(0);
+    }
+    // inside the bucket: the same running prefix as the sampler's scan
+    const std::uint32_t first = (i / B) * B, k = i - first;
+    const T* bucket = &leaves_[first];
+    if (!(bucket[k] > T(0))) return T(0);
+    T start = T(0);
+    for (std::uint32_t j = 0; j < k; ++j) start = add_up(start, bucket[j]);
+    T end = add_up(start, bucket[k]);
+    bool last = true;
+    for (std::uint32_t j = k + 1; j < B; ++j) last = last && !(bucket[j] > T(0));
+    if (last) end = span;  // the last positive leaf also takes the bucket's rounding surplus
+    return (end - start) / tot;
   }
 
   // Draws leaf i with probability(i) from u ∈ [0, 1): x = u·total; in each group take the
-  // first member whose inclusive prefix exceeds x and subtract the prefix before it.
+  // first member whose inclusive prefix exceeds x (or, where rounding put x past the group's
+  // total, its last positive member) and subtract the prefix before it. Returns the leaf and
+  // its probability, computed on the way down.
   sample_result sample(T u) const {
     assert(u >= T(0) && u < T(1));
     const T tot = total();
     if (!(tot > T(0))) return sample_uniform(u);
-    T x = u * tot;
+    T x = u * tot, span = tot;
     std::uint32_t node = 0;
     for (std::uint32_t l = levels_; l >= 1; --l) {
       const T* prefix = &sums_[offset_[l] + std::size_t(node) * K];
       std::uint32_t c = 0;
       for (std::uint32_t k = 0; k < K; ++k) c += std::uint32_t(prefix[k] <= x);
       if (c >= K) c = last_positive_member(prefix);  // x rounded onto the group's total
+      span = member_span(prefix, c, span);
       x -= c > 0 ? prefix[c - 1] : T(0);
       node = node * K + c;
     }
@@ -137,15 +175,18 @@ class partial_sum_tree {
     const std::uint32_t first = node * B;
     const T* bucket = &leaves_[first];
     std::uint32_t chosen = 0;
-    T base = T(0), prefix = T(0);
+    T base = T(0), end = T(0), prefix = T(0);
     for (std::uint32_t k = 0; k < B; ++k) {
+      const T next = add_up(prefix, bucket[k]);
       const bool take = (bucket[k] > T(0)) & (prefix <= x);
       chosen = take ? k : chosen;
       base = take ? prefix : base;
-      prefix += bucket[k];
+      end = take ? next : end;
+      prefix = next;
     }
+    if (!(end < prefix)) end = span;  // the last positive leaf takes the surplus
     assert(first + chosen < n_ && bucket[chosen] > T(0));
-    return {first + chosen, clamp_unit((x - base) / bucket[chosen])};
+    return {first + chosen, (end - base) / tot};
   }
 
   // Draws leaf i with probability 1/N whatever the values (the total-0 fallback).
@@ -153,7 +194,17 @@ class partial_sum_tree {
     const T x = u * T(n_);
     std::uint32_t i = x > T(0) ? std::uint32_t(x) : 0u;
     i = i < n_ ? i : n_ - 1;
-    return {i, clamp_unit(x - T(i))};
+    return {i, T(1) / T(n_)};
+  }
+
+  // A hint that set(i, ...) follows: the leaf's bucket and its bucket sum.
+  void prefetch_leaf(std::uint32_t i) const {
+#if defined(__GNUC__) || defined(__clang__)
+    __builtin_prefetch(&leaves_[i], 1);
+    __builtin_prefetch(&sums_[i / B], 1);
+#else
+    (void)i;
+#endif
   }
 
   // Bytes held by the arrays (their capacities).
@@ -181,14 +232,36 @@ class partial_sum_tree {
     return size;
   }
 
-  static constexpr T one_below_one() { return T(1) - std::numeric_limits<T>::epsilon() / T(2); }
-  static T clamp_unit(T r) { return r > T(0) ? (r < one_below_one() ? r : one_below_one()) : T(0); }
+  // a + b rounded up (a, b ≥ 0 finite): the exact sum is ≤ the result, and a positive b always
+  // moves it (Fast2Sum gives the rounding error exactly, larger operand first).
+  static T add_up(T a, T b) {
+    const T hi = a > b ? a : b, lo = a > b ? b : a;
+    const T s = hi + lo;
+    return (s - hi < lo) ? next_up(s) : s;
+  }
+  // The next representable value above a finite s ≥ 0 (inline: std::nextafter is a call).
+  static T next_up(T s) {
+    using bits = std::conditional_t<sizeof(T) == 4, std::uint32_t, std::uint64_t>;
+    static_assert(sizeof(bits) == sizeof(T), "IEEE-754 binary32 or binary64");
+    bits b;
+    std::memcpy(&b, &s, sizeof(T));
+    b += 1;  // for s ≥ 0 the bit pattern increases with the value
+    std::memcpy(&s, &b, sizeof(T));
+    return s;
+  }
+  // The span a group member takes of its group's interval [0, span): its own width, and for
+  // the group's last positive member also the rest up to span (the descent's fallback).
+  static T member_span(const T* prefix, std::uint32_t c, T span) {
+    const T lo = c > 0 ? prefix[c - 1] : T(0);
+    if (!(prefix[c] > lo)) return T(0);
+    return (prefix[c] < prefix[K - 1] ? prefix[c] : span) - lo;
+  }
   static T sanitize(T v) { return (v >= T(0) && v <= std::numeric_limits<T>::max()) ? v : T(0); }
   static std::size_t round_up(std::uint32_t n) { return std::size_t((n + K - 1) / K) * K; }
 
   T bucket_sum(std::uint32_t b) const {
     T s = T(0);
-    for (std::uint32_t k = 0; k < B; ++k) s += leaves_[std::size_t(b) * B + k];
+    for (std::uint32_t k = 0; k < B; ++k) s = add_up(s, leaves_[std::size_t(b) * B + k]);
     return s;
   }
   // Nodes at level l (level 0: the buckets; level l ≥ 1: one per group).
@@ -205,7 +278,7 @@ class partial_sum_tree {
     const std::uint32_t valid = members < K ? members : K;
     T run = from > 0 ? prefix[from - 1] : T(0);
     std::uint32_t k = from;
-    for (; k < valid; ++k) prefix[k] = run += totals[(std::size_t(g) * K + k) * stride];
+    for (; k < valid; ++k) prefix[k] = run = add_up(run, totals[(std::size_t(g) * K + k) * stride]);
     for (; k < K; ++k) prefix[k] = run;
   }
   void update_from_bucket(std::uint32_t b) {

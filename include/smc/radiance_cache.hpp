@@ -7,20 +7,28 @@
 //   2. the node splits into 8 children, each getting a copy of that cache;
 //   3. every counter of the copies is divided by 32 (= 2^5, the split's dimensionality),
 //      rounding down but never below 1 (inheritance).
+// Beyond max_directional_depth (a configuration, off by default) step 1 is skipped and the
+// counters are divided by 8 (= 2^3): the split is spatial only.
 // The root may not refine until both of its cells have q > 0; by induction every PDF below
 // it is then strictly positive everywhere. Until its first refinement the root samples
 // uniformly (§4.3): its PDF would rest on a handful of records. A refinement is refused, and
 // counted, when the leaf is at max_depth or when the split would take the allocations past
 // memory_budget.
 //
-// Thread safety: const queries (leaf_at, leaf, ...) may run concurrently with each other;
-// record() and refinement must not run concurrently with anything (immediate learning is
-// single-threaded; see recorder.hpp).
+// Queries go through snapshot() (snapshot.hpp: flat arrays, one leaf header per leaf), which
+// the cache keeps current: an immediate record refreshes its leaf's header, a refinement or
+// the end of a stage (finish_stage) rebuilds it.
+//
+// Thread safety: const queries (view, leaf_at, leaf, ...) may run concurrently with each
+// other; record(), apply_to_leaf() and refinement must not run concurrently with anything
+// (immediate learning is single-threaded; see recorder.hpp).
 #pragma once
 
 #include "smc/directional_cache.hpp"
 #include "smc/octree.hpp"
+#include "smc/snapshot.hpp"
 
+#include <algorithm>
 #include <cassert>
 #include <cmath>
 #include <cstdint>
@@ -37,8 +45,18 @@ struct radiance_cache_config {
   // Refinement criterion T on a leaf's mean record counter (§4.4). The paper used 256 and
   // 512; lower adapts faster but risks refining under-populated caches (still unbiased).
   double threshold = 256.0;
-  // Octree depth bound; a leaf at depth d holds 2·4^d cells, so depth 8 allows 131072.
+  // Octree depth bound; a leaf at depth d holds 2·4^min(d, max_directional_depth) cells.
   std::uint32_t max_depth = 8;
+  // Beyond the paper: the depth after which a split is spatial only (the copies keep their
+  // directional resolution and counters are divided by 8 = 2^3 instead of 32 = 2^5). The
+  // default keeps the paper's coupled 5D split at every depth (method.md, "Refinement").
+  std::uint32_t max_directional_depth = 12;
+
+  // The directional resolution of a leaf at octree depth d.
+  grid_shape shape_at(std::uint32_t d) const {
+    const std::uint32_t e = d < max_directional_depth ? d : max_directional_depth;
+    return {2u << e, 1u << e};
+  }
   // Bound on the bytes of all allocations behind the cache (stats().bytes).
   std::size_t memory_budget = std::size_t(1) << 30;
 
@@ -50,6 +68,8 @@ struct radiance_cache_config {
       err << "threshold must be finite and >= 1 (got " << threshold << "); ";
     if (max_depth > 12)
       err << "max_depth must be <= 12 (2·4^12 = 33M cells per leaf; got " << max_depth << "); ";
+    if (max_directional_depth > 12)
+      err << "max_directional_depth must be <= 12 (got " << max_directional_depth << "); ";
     if (memory_budget == 0) err << "memory_budget must be > 0; ";
     const std::string msg = err.str();
     if (!msg.empty()) throw std::invalid_argument("smc::radiance_cache_config: " + msg);
@@ -68,7 +88,9 @@ struct radiance_cache_stats {
   std::uint64_t refused_depth = 0;     // refinements refused by max_depth
   std::uint64_t refused_budget = 0;    // refinements refused by memory_budget
   std::uint64_t rejected_records = 0;  // non-finite radiance, bad direction or position
+  std::uint64_t stale_records = 0;     // staged records whose leaf had split since (recorder.hpp)
   std::uint64_t outside_points = 0;    // positions clamped into the bounds (queries and records)
+  std::uint64_t stages = 0;            // finish_stage() calls (stage boundaries)
 };
 
 template <typename Spectrum = glm::vec3>
@@ -82,10 +104,36 @@ class radiance_cache {
   explicit radiance_cache(const radiance_cache_config& config)
       : config_((config.validate(), config)), tree_(config.bounds, root_cache()) {
     leaf_heap_bytes_ = tree_.payload(tree_type::root).heap_bytes();
+    snapshot_.rebuild(tree_);
     if (bytes() > config_.memory_budget)
       throw std::invalid_argument(
           "smc::radiance_cache_config: memory_budget is below the empty cache's size");
   }
+  // Copies rebuild the snapshot (it points into the leaves); moves take it as it is, since
+  // moving the arrays keeps every element where it is: O(1), no allocation.
+  radiance_cache(const radiance_cache& o)
+      : config_(o.config_),
+        tree_(o.tree_),
+        records_(o.records_),
+        splits_(o.splits_),
+        refused_depth_(o.refused_depth_),
+        refused_budget_(o.refused_budget_),
+        rejected_(o.rejected_),
+        stale_(o.stale_),
+        stages_(o.stages_),
+        leaf_heap_bytes_(o.leaf_heap_bytes_) {
+    snapshot_.rebuild(tree_);
+  }
+  radiance_cache(radiance_cache&&) noexcept = default;
+  radiance_cache& operator=(const radiance_cache& o) {
+    if (this != &o) {
+      radiance_cache copy(o);
+      *this = std::move(copy);
+    }
+    return *this;
+  }
+  radiance_cache& operator=(radiance_cache&&) noexcept = default;
+  ~radiance_cache() = default;
 
   // The counters that are part of a cache's state (serialize.hpp).
   struct counters {
@@ -101,7 +149,7 @@ class radiance_cache {
       if (nodes[n].first_child != 0) continue;
       const leaf_cache& leaf = tree_.payload(n);
       const std::uint32_t d = nodes[n].depth;
-      if (d > 12 || !(leaf.shape() == grid_shape{2u << d, 1u << d}))
+      if (d > 12 || !(leaf.shape() == config_.shape_at(d)))
         throw std::invalid_argument(
             "smc::radiance_cache: a leaf's resolution does not match its depth");
       if (leaf.forced_uniform_pdf() != (n == tree_type::root))
@@ -131,6 +179,7 @@ class radiance_cache {
     refused_depth_ = c.refused_depth;
     refused_budget_ = c.refused_budget;
     rejected_ = c.rejected;
+    snapshot_.rebuild(tree_);
   }
   counters state_counters() const {
     return {records_, splits_, refused_depth_, refused_budget_, rejected_};
@@ -142,6 +191,17 @@ class radiance_cache {
   // The leaf containing x (clamped into the bounds if outside; counted).
   index leaf_at(const glm::vec3& x) const { return tree_.locate(x).leaf; }
   const leaf_cache& leaf(index n) const { return tree_.payload(n); }
+
+  // The query snapshot, and one vertex's leaf located once (a point outside the bounds is
+  // clamped into them and counted, as by leaf_at).
+  const cache_snapshot<Spectrum>& snapshot() const { return snapshot_; }
+  leaf_view<Spectrum> view(const glm::vec3& x) const {
+    count_if_outside(x);
+    return snapshot_.view_at(x);
+  }
+  // Counts x among stats().outside_points if it is outside the bounds (for lookups made
+  // through snapshot() directly); true if it was.
+  bool count_if_outside(const glm::vec3& x) const { return tree_.count_if_outside(x); }
 
   // Visits the leaves the segment o + t·d, t ∈ [t0, t1], crosses: f(t_in, t_out, leaf), in
   // order (the ray control variate sums leaf means against transmittance with it, §8).
@@ -176,6 +236,22 @@ class radiance_cache {
     }
     return record<Order>(x, w, L);
   }
+  // As record_hinted(), and the squared residual r2 of the estimate that made the record goes
+  // to the leaf's residual moment (the leaf at x if n has split meanwhile).
+  template <cv_order Order>
+  bool record_hinted(index n, grid_shape shape, std::uint32_t cell, const glm::vec3& x,
+                     const glm::vec3& w, const Spectrum& L, const Spectrum& g, float r2) {
+    if (!(n < tree_.node_count() && tree_.is_leaf(n) && tree_.payload(n).shape() == shape)) {
+      if (!finite_position(x)) return reject();
+      n = tree_.locate(x).leaf;
+      if (!tree_.payload(n).template record<Order>(w, L)) return reject();
+    } else if (!tree_.payload(n).record_in_cell(cell, L, g)) {
+      return reject();
+    }
+    tree_.payload(n).record_residual(r2);
+    accepted(n);
+    return true;
+  }
 
   // Counts a record refused before it reached the cache (e.g. a non-finite L in finish()).
   void count_rejected() { ++rejected_; }
@@ -183,15 +259,35 @@ class radiance_cache {
   // Staged learning (recorder.hpp). apply_to_leaf adds one record to leaf n's cell without
   // refining and without counting; records to different leaves may be applied concurrently.
   // The caller then counts them with count_records() and calls refine_if_due() per leaf.
-  bool apply_to_leaf(index n, std::uint32_t cell, const Spectrum& L, const Spectrum& g) {
-    return tree_.payload(n).record_in_cell(cell, L, g);
+  // A record whose leaf has split since its query (kept across a stage boundary), or whose
+  // node or cell does not exist, is not applied: apply_to_leaf returns `stale` (counted by
+  // count_records). Then finish_stage() rebuilds the snapshot.
+  enum class apply_result { applied, rejected, stale };
+  apply_result apply_to_leaf(index n, std::uint32_t cell, const Spectrum& L, const Spectrum& g,
+                             float r2) {
+    if (!(n < tree_.node_count()) || !tree_.is_leaf(n)) return apply_result::stale;
+    leaf_cache& c = tree_.payload(n);
+    if (!(cell < c.cells())) return apply_result::stale;
+    if (!c.record_in_cell(cell, L, g)) return apply_result::rejected;
+    c.record_residual(r2);
+    return apply_result::applied;
   }
-  void count_records(std::uint64_t accepted, std::uint64_t rejected) {
+  // A hint that apply_to_leaf(n, cell, ...) follows (the merge prefetches a few records ahead).
+  void prefetch_record(index n, std::uint32_t cell) const {
+    if (n < tree_.node_count() && tree_.is_leaf(n)) tree_.payload(n).prefetch_cell(cell);
+  }
+  void count_records(std::uint64_t accepted, std::uint64_t rejected, std::uint64_t stale = 0) {
     records_ += accepted;
     rejected_ += rejected;
+    stale_ += stale;
   }
   void refine_if_due(index n) {
     if (n < tree_.node_count() && tree_.is_leaf(n)) maybe_refine(n);
+  }
+  // The stage boundary's last step: the snapshot is rebuilt from the leaves (O(nodes)).
+  void finish_stage() {
+    snapshot_.rebuild(tree_);
+    ++stages_;
   }
 
   radiance_cache_stats stats() const {
@@ -211,13 +307,17 @@ class radiance_cache {
     s.refused_depth = refused_depth_;
     s.refused_budget = refused_budget_;
     s.rejected_records = rejected_;
+    s.stale_records = stale_;
     s.outside_points = tree_.outside_points();
+    s.stages = stages_;
     return s;
   }
 
   // Bytes of every allocation: the octree's two arrays and each leaf's cells, O(1): the
   // leaves' share is kept up to date by every split (stats() checks it against a recount).
-  std::size_t bytes() const { return sizeof(*this) + tree_.bytes() + leaf_heap_bytes_; }
+  std::size_t bytes() const {
+    return sizeof(*this) + tree_.bytes() + leaf_heap_bytes_ + snapshot_.bytes();
+  }
 
  private:
   // §4.3: the root starts with 2 zero cells and samples uniformly until it refines.
@@ -235,47 +335,59 @@ class radiance_cache {
   }
   void accepted(index n) {
     ++records_;
-    maybe_refine(n);
+    if (maybe_refine(n))
+      snapshot_.rebuild(tree_);
+    else
+      snapshot_.refresh_leaf(tree_, n);
   }
 
   // §4.3-4.4: refine leaf n if its mean counter reached T (and the root's PDF is positive).
-  void maybe_refine(index n) {
+  // True if it split (the snapshot is then out of date).
+  bool maybe_refine(index n) {
     const leaf_cache& c = tree_.payload(n);
     // mean counter ≥ T, without a division on this per-record path
-    if (double(c.counter_sum()) < config_.threshold * double(c.cells())) return;
+    if (double(c.counter_sum()) < config_.threshold * double(c.cells())) return false;
     // The root is blocked until both of its cells have q > 0 (then every PDF below is > 0).
-    if (n == tree_type::root && !c.pdf_coefficients_positive()) return;
+    if (n == tree_type::root && !c.pdf_coefficients_positive()) return false;
     if (tree_.depth(n) >= config_.max_depth) {
       ++refused_depth_;
-      return;
+      return false;
     }
     // Predicted allocations after the split: 8 refined copies replace this cache, 8 nodes
     // and 7 payload slots are added (growing the arrays by our own policy, so it is exact).
-    const grid_shape fine{2 * c.shape().width, 2 * c.shape().height};
+    const bool directional = tree_.depth(n) < config_.max_directional_depth;
+    const grid_shape fine = config_.shape_at(tree_.depth(n) + 1);
     const std::size_t cache_bytes = leaf_cache::heap_bytes_for(fine);
     const std::size_t nodes_needed = tree_.node_count() + 8, leaves_needed = tree_.leaf_count() + 7;
     const std::size_t node_cap = grown(tree_.node_capacity(), nodes_needed);
     const std::size_t leaf_cap = grown(tree_.payload_capacity(), leaves_needed);
-    const std::size_t arrays_now = tree_.bytes();
-    const std::size_t arrays_after =
-        node_cap * sizeof(typename tree_type::node) + leaf_cap * sizeof(leaf_cache);
-    const std::size_t after =
-        bytes() - c.heap_bytes() + 8 * cache_bytes + (arrays_after - arrays_now);
+    // the octree's arrays and the snapshot's, which follows their capacities
+    const std::size_t arrays_now = tree_.bytes() + snapshot_.bytes();
+    const std::size_t arrays_after = node_cap * (sizeof(typename tree_type::node) +
+                                                 cache_snapshot<Spectrum>::bytes_per_node) +
+                                     leaf_cap * (sizeof(leaf_cache) + sizeof(leaf_header<Spectrum>));
+    // the snapshot's grid grows when the split makes the tree deeper
+    const std::uint32_t depth_after = std::max(tree_.max_depth(), tree_.depth(n) + 1);
+    const std::size_t grid_growth = cache_snapshot<Spectrum>::grid_bytes_for(depth_after) -
+                                    cache_snapshot<Spectrum>::grid_bytes_for(tree_.max_depth());
+    const std::size_t after = bytes() - c.heap_bytes() + 8 * cache_bytes +
+                              (arrays_after - arrays_now) + grid_growth;
     // The refined parent exists next to its 8 copies for a moment: count that peak too.
     const std::size_t peak = after + cache_bytes + 8 * sizeof(leaf_cache);
     if (peak > config_.memory_budget) {
       ++refused_budget_;
-      return;
+      return false;
     }
     tree_.reserve(node_cap, leaf_cap);  // may move the payloads: look the leaf up again
     leaf_cache& refined = tree_.payload(n);
     const std::size_t coarse_bytes = refined.heap_bytes();
-    refined.refine();
-    refined.divide_counters(32);
+    if (directional) refined.refine();
+    refined.divide_counters(directional ? 32 : 8);
     refined.force_uniform_pdf(false);  // the copies' PDFs inherit ≥ T records: use them
     tree_.split(n, [](const leaf_cache& parent, std::uint32_t) { return parent; });
     leaf_heap_bytes_ += 8 * cache_bytes - coarse_bytes;
     ++splits_;
+    return true;
   }
 
   // Capacity after growing to hold `needed`: ×1.5, at least `needed`.
@@ -288,7 +400,9 @@ class radiance_cache {
   radiance_cache_config config_;
   tree_type tree_;
   std::uint64_t records_ = 0, splits_ = 0, refused_depth_ = 0, refused_budget_ = 0, rejected_ = 0;
+  std::uint64_t stale_ = 0, stages_ = 0;
   std::size_t leaf_heap_bytes_ = 0;  // Σ heap_bytes() over the leaves
+  cache_snapshot<Spectrum> snapshot_;
 };
 
 }  // namespace smc

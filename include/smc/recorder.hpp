@@ -6,7 +6,12 @@
 // staged_recorder buffers one thread's records during a stage, while the cache is immutable
 // and any number of threads query it without locks (each estimate's snapshot is then exact);
 // merge_stage() applies all buffers at the stage boundary in an order fixed by the keys the
-// renderer gave, then refines, so the result does not depend on the number of threads.
+// renderer gave, then refines and rebuilds the query snapshot, so the result does not depend
+// on the number of threads.
+//
+// A staged record is 48 bytes for RGB float (key, index, leaf, cell, squared residual, L, g̃).
+// It names its leaf by octree node: a record kept past a merge in which that leaf split is
+// not applied to the wrong cells but counted as stale (stats().stale_records).
 #pragma once
 
 #include "smc/radiance_cache.hpp"
@@ -30,6 +35,7 @@ struct vertex_record {
   std::uint32_t leaf;
   grid_shape shape;
   std::uint32_t cell;
+  float residual2;  // mean over channels of the estimate's squared residual (splitting.hpp)
 };
 
 template <typename Spectrum = glm::vec3>
@@ -40,7 +46,7 @@ class immediate_recorder {
   template <cv_order Order>
   void record(const vertex_record<Spectrum>& r) {
     cache_->template record_hinted<Order>(r.leaf, r.shape, r.cell, r.position, r.direction,
-                                          r.radiance, r.control);
+                                          r.radiance, r.control, r.residual2);
   }
   void reject() { cache_->count_rejected(); }
 
@@ -56,12 +62,17 @@ struct null_recorder {
 };
 
 // One buffered record and its merge key: the renderer's key for the path (e.g. pixel and
-// sample index), then the record's position within that path.
+// sample index), then the record's position within that path. Only what the merge applies:
+// the query's leaf and cell stand for position and direction.
 template <typename Spectrum>
 struct staged_record {
   std::uint64_t key;
   std::uint32_t index;
-  vertex_record<Spectrum> record;
+  std::uint32_t leaf;
+  std::uint32_t cell;
+  float residual2;
+  Spectrum radiance;
+  Spectrum control;
 };
 
 template <typename Spectrum = glm::vec3>
@@ -75,8 +86,10 @@ class staged_recorder {
   }
   template <cv_order Order>
   void record(const vertex_record<Spectrum>& r) {
-    buffer_.push_back({key_, next_++, r});
+    buffer_.push_back({key_, next_++, r.leaf, r.cell, r.residual2, r.radiance, r.control});
   }
+  // Reserves room for n records (e.g. the previous stage's peak) so a stage allocates nothing.
+  void reserve(std::size_t n) { buffer_.reserve(n); }
   void reject() { ++rejected_; }
 
   const std::vector<staged_record<Spectrum>>& records() const { return buffer_; }
@@ -98,56 +111,87 @@ class staged_recorder {
 
 // What one stage boundary did.
 struct stage_summary {
-  std::uint64_t records = 0, rejected = 0, leaves_touched = 0;
+  std::uint64_t records = 0, rejected = 0, stale = 0, leaves_touched = 0;
+};
+
+// Runs f(i) for i in [0, n) on up to `threads` std::threads (the default executor of
+// merge_stage; a renderer passes its own pool instead).
+struct thread_executor {
+  unsigned threads = 1;
+  template <typename F>
+  void operator()(std::size_t n, F&& f) const {
+    if (threads <= 1 || n <= 1) {
+      for (std::size_t i = 0; i < n; ++i) f(i);
+      return;
+    }
+    std::vector<std::thread> pool;
+    for (std::size_t i = 0; i < n; ++i) pool.emplace_back([&f, i] { f(i); });
+    for (auto& th : pool) th.join();
+  }
 };
 
 // The stage boundary: applies every buffered record to the cache, leaf by leaf in (key, index)
-// order, on up to `threads` threads (each leaf's records are applied by one thread, so the
-// result is identical for any thread count), then refines the touched leaves in increasing
-// node order, then clears the buffers. Records use the g̃ their query evaluated (the cache did
-// not change during the stage, so each record's leaf, shape and cell are still current).
-template <typename Spectrum>
+// order, the leaves split into `tasks` contiguous groups of about equal record counts run by
+// `parallel(tasks, f)` (each leaf's records are applied by one task, so the result is
+// identical for any executor and any number of tasks); then refines the touched leaves in
+// increasing node order, rebuilds the query snapshot and clears the buffers. Records use the
+// g̃ their query evaluated (the cache did not change during the stage); a record whose leaf
+// has split since (kept across an earlier merge) is counted as stale and dropped.
+template <typename Spectrum, typename Executor>
 stage_summary merge_stage(radiance_cache<Spectrum>& cache,
-                          std::vector<staged_recorder<Spectrum>>& buffers, unsigned threads = 1) {
+                          std::vector<staged_recorder<Spectrum>>& buffers, unsigned tasks,
+                          Executor&& parallel) {
   using entry = const staged_record<Spectrum>*;
+  using apply = typename radiance_cache<Spectrum>::apply_result;
   std::size_t total = 0;
   for (const auto& b : buffers) total += b.records().size();
   stage_summary summary;
   for (const auto& b : buffers) summary.rejected += b.rejected();
-  // Counting sort by leaf, then by key within each leaf.
-  std::uint32_t nodes = std::uint32_t(cache.tree().node_count());
-  std::vector<std::uint32_t> start(std::size_t(nodes) + 1, 0);
+  // Counting sort by leaf (node ids beyond the tree are stale: one bucket at the end), then
+  // by key within each leaf.
+  const std::uint32_t nodes = std::uint32_t(cache.tree().node_count());
+  auto bucket = [nodes](std::uint32_t leaf) { return leaf < nodes ? leaf : nodes; };
+  std::vector<std::uint32_t> start(std::size_t(nodes) + 2, 0);
   for (const auto& b : buffers)
-    for (const auto& r : b.records()) ++start[std::size_t(r.record.leaf) + 1];
-  for (std::uint32_t n = 0; n < nodes; ++n) start[n + 1] += start[n];
+    for (const auto& r : b.records()) ++start[std::size_t(bucket(r.leaf)) + 1];
+  for (std::uint32_t n = 0; n <= nodes; ++n) start[n + 1] += start[n];
   std::vector<entry> sorted(total);
   {
     std::vector<std::uint32_t> fill(start.begin(), start.end() - 1);
     for (const auto& b : buffers)
-      for (const auto& r : b.records()) sorted[fill[r.record.leaf]++] = &r;
+      for (const auto& r : b.records()) sorted[fill[bucket(r.leaf)]++] = &r;
   }
+  summary.stale += start[nodes + 1] - start[nodes];
   std::vector<std::uint32_t> touched;
   for (std::uint32_t n = 0; n < nodes; ++n)
     if (start[n + 1] > start[n]) touched.push_back(n);
-  auto apply_range = [&](std::size_t first, std::size_t last, std::uint64_t* accepted,
-                         std::uint64_t* rejected) {
+  struct counts {
+    std::uint64_t accepted = 0, rejected = 0, stale = 0;
+  };
+  auto apply_range = [&](std::size_t first, std::size_t last, counts& c) {
+    if (first >= last) return;
     for (std::size_t t = first; t < last; ++t) {
       const std::uint32_t n = touched[t];
       std::sort(sorted.begin() + start[n], sorted.begin() + start[n + 1], [](entry a, entry b) {
         return a->key != b->key ? a->key < b->key : a->index < b->index;
       });
-      for (std::uint32_t i = start[n]; i < start[n + 1]; ++i) {
-        const auto& r = sorted[i]->record;
-        if (cache.apply_to_leaf(n, r.cell, r.radiance, r.control))
-          ++*accepted;
-        else
-          ++*rejected;
-      }
+    }
+    // the leaves' records are contiguous in leaf order: one pass, prefetching ahead
+    const std::uint32_t begin = start[touched[first]], end = start[touched[last - 1] + 1];
+    constexpr std::uint32_t ahead = 6;
+    for (std::uint32_t i = begin; i < end; ++i) {
+      if (i + ahead < end) cache.prefetch_record(sorted[i + ahead]->leaf, sorted[i + ahead]->cell);
+      const auto& r = *sorted[i];
+      const apply res = cache.apply_to_leaf(r.leaf, r.cell, r.radiance, r.control, r.residual2);
+      c.accepted += res == apply::applied;
+      c.rejected += res == apply::rejected;
+      c.stale += res == apply::stale;
     }
   };
-  // Leaves split into contiguous groups of about equal record counts, one per thread.
-  const unsigned workers = std::max(1u, std::min<unsigned>(threads, unsigned(touched.size())));
-  std::vector<std::uint64_t> accepted(workers, 0), rejected(workers, 0);
+  // Leaves split into contiguous groups of about equal record counts, one per task.
+  const std::size_t workers =
+      std::max<std::size_t>(1, std::min<std::size_t>(tasks, touched.size()));
+  std::vector<counts> part(workers);
   std::vector<std::size_t> bounds{0};
   for (std::size_t t = 0, w = 1; t < touched.size() && w < workers; ++t)
     if (std::uint64_t(start[touched[t] + 1]) * workers >= std::uint64_t(total) * w) {
@@ -155,23 +199,25 @@ stage_summary merge_stage(radiance_cache<Spectrum>& cache,
       ++w;
     }
   bounds.push_back(touched.size());
-  if (bounds.size() <= 2) {
-    apply_range(0, touched.size(), &accepted[0], &rejected[0]);
-  } else {
-    std::vector<std::thread> pool;
-    for (std::size_t w = 0; w + 1 < bounds.size(); ++w)
-      pool.emplace_back(apply_range, bounds[w], bounds[w + 1], &accepted[w], &rejected[w]);
-    for (auto& th : pool) th.join();
+  parallel(bounds.size() - 1, [&](std::size_t w) { apply_range(bounds[w], bounds[w + 1], part[w]); });
+  for (const auto& c : part) {
+    summary.records += c.accepted;
+    summary.rejected += c.rejected;
+    summary.stale += c.stale;
   }
-  for (unsigned w = 0; w < workers; ++w) {
-    summary.records += accepted[w];
-    summary.rejected += rejected[w];
-  }
-  cache.count_records(summary.records, summary.rejected);
+  cache.count_records(summary.records, summary.rejected, summary.stale);
   for (std::uint32_t n : touched) cache.refine_if_due(n);
+  cache.finish_stage();
   summary.leaves_touched = touched.size();
   for (auto& b : buffers) b.clear();
   return summary;
+}
+
+// merge_stage on up to `threads` std::threads.
+template <typename Spectrum>
+stage_summary merge_stage(radiance_cache<Spectrum>& cache,
+                          std::vector<staged_recorder<Spectrum>>& buffers, unsigned threads = 1) {
+  return merge_stage(cache, buffers, threads, thread_executor{threads});
 }
 
 }  // namespace smc

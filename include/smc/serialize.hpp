@@ -2,13 +2,16 @@
 // trusts nothing (warm starts, reuse across frames, inspection).
 //
 // Layout (all integers and floats little-endian, IEEE-754):
-//   magic "SMCCACHE" | u32 version (1) | u32 channels | u32 scalar bytes (4 or 8)
-//   config: f32 × 6 bounds, f64 threshold, u32 max depth, u64 memory budget
+//   magic "SMCCACHE" | u32 version (2) | u32 channels | u32 scalar bytes (4 or 8)
+//   config: f32 × 6 bounds, f64 threshold, u32 max depth, u32 max directional depth,
+//           u64 memory budget
 //   counters: u64 records, splits, refused depth, refused budget, rejected
 //   u64 nodes | u64 leaves | u64 cells
 //   nodes × {u32 first child, u32 payload, u32 parent, u32 depth}
-//   leaves × {u32 W, u32 H, u8 uniform, cells × {scalar c[channels], scalar q, u32 C}}
+//   leaves × {u32 W, u32 H, u8 uniform, f32 residual moment, u32 its count,
+//             cells × {scalar c[channels], scalar q, u32 C}}
 //   u64 FNV-1a checksum of every byte before it
+// Version 1 files (no directional depth, no residual moments) still load.
 // load() reads at most `memory_limit` bytes, checks every count against the bytes that remain
 // before allocating, then the checksum, the tree structure (octree::from_parts), the values
 // and the leaf resolutions (radiance_cache's validating constructor). Any violation throws
@@ -19,6 +22,7 @@
 #include "smc/radiance_cache.hpp"
 
 #include <algorithm>
+#include <cmath>
 #include <cstdint>
 #include <cstring>
 #include <istream>
@@ -37,7 +41,7 @@ struct serialize_error : std::runtime_error {
 namespace detail {
 
 inline constexpr char cache_magic[8] = {'S', 'M', 'C', 'C', 'A', 'C', 'H', 'E'};
-inline constexpr std::uint32_t cache_version = 1;
+inline constexpr std::uint32_t cache_version = 2;
 
 inline std::uint64_t fnv1a(const unsigned char* p, std::size_t n) {
   std::uint64_t h = 0xcbf29ce484222325ULL;
@@ -114,6 +118,7 @@ void save(const radiance_cache<Spectrum>& cache, std::ostream& out) {
   for (int a = 0; a < 3; ++a) w.put(float(cfg.bounds.upper[a]));
   w.put(double(cfg.threshold));
   w.put(std::uint32_t(cfg.max_depth));
+  w.put(std::uint32_t(cfg.max_directional_depth));
   w.put(std::uint64_t(cfg.memory_budget));
   const auto c = cache.state_counters();
   for (std::uint64_t v : {c.records, c.splits, c.refused_depth, c.refused_budget, c.rejected})
@@ -135,6 +140,8 @@ void save(const radiance_cache<Spectrum>& cache, std::ostream& out) {
     w.put(l.shape().width);
     w.put(l.shape().height);
     w.put(std::uint8_t(l.forced_uniform_pdf() ? 1 : 0));
+    w.put(float(l.residual_second_moment()));
+    w.put(std::uint32_t(l.residual_count()));
     for (std::uint32_t k = 0; k < l.cells(); ++k) {
       for (int ch = 0; ch < traits::channels; ++ch)
         w.put(scalar(traits::get(l.coefficient(k), ch)));
@@ -176,7 +183,7 @@ radiance_cache<Spectrum> load(std::istream& in, std::size_t memory_limit = std::
   }
   for (int i = 0; i < 8; ++i) r.get<std::uint8_t>();
   const auto version = r.get<std::uint32_t>();
-  if (version != detail::cache_version)
+  if (version != 1 && version != detail::cache_version)
     throw serialize_error("smc::load: unsupported format version " + std::to_string(version));
   const auto channels = r.get<std::uint32_t>(), scalar_bytes = r.get<std::uint32_t>();
   if (channels != std::uint32_t(traits::channels) || scalar_bytes != sizeof(scalar))
@@ -188,6 +195,7 @@ radiance_cache<Spectrum> load(std::istream& in, std::size_t memory_limit = std::
   for (int a = 0; a < 3; ++a) cfg.bounds.upper[a] = r.get<float>();
   cfg.threshold = r.get<double>();
   cfg.max_depth = r.get<std::uint32_t>();
+  if (version >= 2) cfg.max_directional_depth = r.get<std::uint32_t>();
   const auto budget = r.get<std::uint64_t>();
   if (budget > std::numeric_limits<std::size_t>::max())
     throw serialize_error("smc::load: memory budget too large");
@@ -207,10 +215,12 @@ radiance_cache<Spectrum> load(std::istream& in, std::size_t memory_limit = std::
              cells = r.get<std::uint64_t>();
   // sizes against the bytes that remain, before any allocation
   const std::uint64_t cell_bytes = std::uint64_t(traits::channels + 1) * sizeof(scalar) + 4;
-  if (node_count == 0 || node_count > r.remaining() / 16 || leaf_count > r.remaining() / 9 ||
-      leaf_count > node_count || cells > r.remaining() / cell_bytes)
+  const std::uint64_t leaf_bytes = version >= 2 ? 17 : 9;  // the per-leaf header
+  if (node_count == 0 || node_count > r.remaining() / 16 ||
+      leaf_count > r.remaining() / leaf_bytes || leaf_count > node_count ||
+      cells > r.remaining() / cell_bytes)
     throw serialize_error("smc::load: counts exceed the file's size (corrupt or hostile file)");
-  r.need(node_count * 16 + leaf_count * 9 + cells * cell_bytes, "the node and cell data");
+  r.need(node_count * 16 + leaf_count * leaf_bytes + cells * cell_bytes, "the node and cell data");
   std::vector<typename cache_t::tree_type::node> nodes(node_count);
   for (auto& n : nodes) {
     n.first_child = r.get<std::uint32_t>();
@@ -223,6 +233,14 @@ radiance_cache<Spectrum> load(std::istream& in, std::size_t memory_limit = std::
   for (std::uint64_t i = 0; i < leaf_count; ++i) {
     const grid_shape shape{r.get<std::uint32_t>(), r.get<std::uint32_t>()};
     const auto uniform = r.get<std::uint8_t>();
+    float m2 = 0.0f;
+    std::uint32_t m2_count = 0;
+    if (version >= 2) {
+      m2 = r.get<float>();
+      m2_count = r.get<std::uint32_t>();
+      if (!(m2 >= 0.0f) || !std::isfinite(m2))
+        throw serialize_error("smc::load: a leaf's residual moment is negative or not finite");
+    }
     const std::uint64_t n = std::uint64_t(shape.width) * shape.height;
     if (shape.width == 0 || shape.height == 0 || n > cells - cells_read || uniform > 1)
       throw serialize_error("smc::load: a leaf's shape is invalid or exceeds the cell count");
@@ -238,6 +256,7 @@ radiance_cache<Spectrum> load(std::istream& in, std::size_t memory_limit = std::
     }
     try {
       leaves.push_back(leaf_t::from_cells(shape, c, q, counts, uniform == 1));
+      leaves.back().set_residual_moment(m2, m2_count);
     } catch (const std::invalid_argument& e) {
       throw serialize_error(std::string("smc::load: leaf ") + std::to_string(i) + ": " + e.what());
     }

@@ -1,9 +1,22 @@
 // Spectrum adaptor: the few operations the cache needs from a radiance type.
 //
 // Supported out of the box: an arithmetic scalar (float, double: one channel) and any
-// glm::vec<L, T> (glm::vec3 for RGB). Other spectrum types plug in by specialising
-// smc::spectrum_traits with the same members (the nanoflann-style adaptor concept):
-//   scalar, wide (a spectrum of doubles for exact sums), channels, zero(), get(), set().
+// glm::vec<L, T> with floating-point T (vec3 for RGB, dvec3, vec4, ...). Other spectrum types
+// plug in by specialising smc::spectrum_traits (the nanoflann-style adaptor concept).
+//
+// Everything the library does with a Spectrum S, and so all a user type must provide:
+//   - copy construction and assignment;
+//   - a + b and a - b for a, b of type S;
+//   - a * s for s of type spectrum_traits<S>::scalar (the library converts its own float
+//     factors to that type first, through smc::scale);
+//   - spectrum_traits<S> with members
+//       scalar         the channel type (float or double),
+//       wide           a spectrum whose channels are double (exact running sums; may be S),
+//       channels       the channel count (int, static constexpr),
+//       zero()         the zero spectrum,
+//       get(s, c), set(s, c, v)  channel c as a scalar;
+//     and the same for spectrum_traits<wide> (get/set/zero only).
+// tests/test_spectrum.cpp instantiates float, double, dvec3, vec4 and such a user type.
 #pragma once
 
 #include <glm/vec2.hpp>
@@ -49,6 +62,13 @@ using wide_of = typename spectrum_traits<S>::wide;
 
 template <typename S>
 constexpr int channels_of = spectrum_traits<S>::channels;
+
+// s · f with f converted to the spectrum's scalar type (so dvec3 works with float factors).
+template <typename S, typename F>
+S scale(const S& s, F f) {
+  static_assert(std::is_arithmetic_v<F>, "scale by a number");
+  return s * scalar_of<S>(f);
+}
 
 // Converts channel by channel between two spectrum types of the same channel count.
 template <typename To, typename From>

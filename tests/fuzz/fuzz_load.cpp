@@ -22,7 +22,7 @@ extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size
     // a loaded cache must be usable: query it once everywhere it has leaves
     const smc::inscatter_estimator<smc::is1_cv2> est(cache);
     const smc::isotropic_phase iso;
-    const auto s = est.begin({0.1f, 0.2f, 0.3f}, {0, 0, 1}, iso, {0.3f, 0.7f});
+    const auto s = est.begin({0.1f, 0.2f, 0.3f}, {0, 0, 1}, iso, {0.3f, 0.7f, 0.5f});
     if (!(s.pdf > 0.0f)) __builtin_trap();
   } catch (const smc::serialize_error&) {
   }

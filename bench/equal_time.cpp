@@ -1,0 +1,178 @@
+// The equal-time study: each configuration renders the testbed for the same wall time on the
+// same threads, and its error against a long reference (its own noise removed, scenes.md) is
+// compared with the first configuration's (plain free-flight MC by default). Repetitions are
+// interleaved across configurations (A B C A B C ...) so that a shared, noisy machine slows
+// every configuration alike.
+//
+//   smc-equal-time --reference REF.pfm --seconds 45 --threads 2 --repeat 3
+//       --config "mc: strategy=mc estimator=free-flight" --config "smc: strategy=is1_cv2"
+//       --csv out.csv --png out.png
+//
+// A configuration is "name: key=value ...", keys: strategy, estimator, knots, level, step,
+// defensive, threshold, max-depth, dir-depth, splitting (roulette|efficiency), split
+// (roulette: expected continuations per unit of W at the camera segment), s-max, learning
+// (staged|immediate), stage-spp. Unset keys keep smc-render's
+// defaults.
+#include "image.hpp"
+#include "progress.hpp"
+#include "renderer.hpp"
+
+#include <CLI/CLI.hpp>
+
+#include <cmath>
+#include <cstdio>
+#include <fstream>
+#include <sstream>
+#include <stdexcept>
+
+namespace {
+
+struct configuration {
+  std::string name;
+  render::render_options options;
+};
+
+configuration parse(const std::string& text, const render::render_options& base) {
+  configuration c{text, base};
+  std::string body = text;
+  const auto colon = text.find(':');
+  if (colon != std::string::npos) {
+    c.name = text.substr(0, colon);
+    body = text.substr(colon + 1);
+  }
+  std::istringstream in(body);
+  std::string item;
+  auto& o = c.options;
+  while (in >> item) {
+    const auto eq = item.find('=');
+    if (eq == std::string::npos) throw std::invalid_argument("expected key=value: " + item);
+    const std::string k = item.substr(0, eq), v = item.substr(eq + 1);
+    if (k == "strategy")
+      o.strategy = v;
+    else if (k == "estimator") {
+      if (!render::parse_estimator(v, o.integrator.kind))
+        throw std::invalid_argument("unknown estimator " + v);
+    } else if (k == "knots")
+      o.integrator.knots = std::stoi(v);
+    else if (k == "level")
+      o.integrator.ray_cv_level = std::stoi(v);
+    else if (k == "step")
+      o.integrator.optical_step = std::stof(v);
+    else if (k == "defensive")
+      o.integrator.defensive = std::stof(v);
+    else if (k == "split")
+      o.integrator.camera_split = std::stof(v);
+    else if (k == "splitting")
+      o.integrator.splitting = v == "efficiency" ? render::splitting_kind::efficiency
+                                                 : render::splitting_kind::roulette;
+    else if (k == "s-max")
+      o.integrator.s_max = std::stof(v);
+    else if (k == "threshold")
+      o.cache.threshold = std::stod(v);
+    else if (k == "max-depth")
+      o.cache.max_depth = std::uint32_t(std::stoul(v));
+    else if (k == "dir-depth")
+      o.cache.max_directional_depth = std::uint32_t(std::stoul(v));
+    else if (k == "learning")
+      o.learning = v == "immediate" ? render::learning_mode::immediate : render::learning_mode::staged;
+    else if (k == "stage-spp")
+      o.stage_spp = std::stoi(v);
+    else
+      throw std::invalid_argument("unknown key " + k);
+  }
+  return c;
+}
+
+struct tally {
+  double mse = 0.0, spp = 0.0, paths_per_s = 0.0, vertices_per_path = 0.0;
+  int runs = 0;
+};
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  CLI::App app{"smc-equal-time: configurations of the testbed at equal wall time"};
+  std::vector<std::string> configs;
+  std::string reference, csv_path, png;
+  double seconds = 20.0;
+  float albedo = 0.8f;
+  int threads = 2, repeat = 1, width = 64;
+  std::uint64_t seed = 1;
+  app.add_option("--config", configs, "name: key=value ... (the first is the baseline)")
+      ->required();
+  app.add_option("--reference", reference, "reference PFM (REF_stderr.pfm beside it)")
+      ->required()
+      ->check(CLI::ExistingFile);
+  app.add_option("--seconds", seconds, "wall time per run")->check(CLI::PositiveNumber);
+  app.add_option("--albedo", albedo)->check(CLI::Range(0.0f, 1.0f));
+  app.add_option("--threads", threads)->check(CLI::Range(1, 256));
+  app.add_option("--repeat", repeat, "runs per configuration (seeds seed, seed + 1, ...)")
+      ->check(CLI::Range(1, 1000));
+  app.add_option("--width", width, "image width and height")->check(CLI::Range(4, 4096));
+  app.add_option("--seed", seed);
+  app.add_option("--csv", csv_path, "one row per run");
+  app.add_option("--png", png, "the last run of each configuration side by side, 4x");
+  CLI11_PARSE(app, argc, argv);
+
+  try {
+    render::testbed scene;
+    scene.albedo = albedo;
+    const render::reference ref = render::load_reference(reference);
+    render::render_options base;
+    base.width = base.height = width;
+    base.threads = threads;
+    std::vector<configuration> list;
+    for (const auto& c : configs) list.push_back(parse(c, base));
+    std::vector<tally> t(list.size());
+    std::vector<render::image> last(list.size());
+    std::ofstream csv;
+    if (!csv_path.empty()) {
+      csv.open(csv_path);
+      csv << "name,config,run,seed,seconds,spp,rmse,mse,paths_per_s,vertices_per_path\n";
+    }
+    for (int r = 0; r < repeat; ++r)
+      for (std::size_t i = 0; i < list.size(); ++i) {
+        render::render_options o = list[i].options;
+        o.seed = seed + std::uint64_t(r);
+        render::render_session s(scene, o);
+        render::progress_bar bar(list[i].name + " run " + std::to_string(r + 1));
+        while (s.seconds() < seconds) {
+          s.run_pass();
+          bar.update(std::min(1.0, s.seconds() / seconds), "spp " + std::to_string(s.spp()));
+        }
+        bar.finish();
+        last[i] = s.mean();
+        const double rmse = ref.rmse(last[i]);
+        const auto& st = s.stats();
+        const double pps = double(st.paths) / s.seconds();
+        const double vpp = double(st.vertices) / double(st.paths);
+        t[i].mse += rmse * rmse;
+        t[i].spp += s.spp();
+        t[i].paths_per_s += pps;
+        t[i].vertices_per_path += vpp;
+        ++t[i].runs;
+        if (csv)
+          csv << list[i].name << ",\"" << configs[i] << "\"," << r << "," << o.seed << ","
+              << s.seconds() << "," << s.spp() << "," << rmse << "," << rmse * rmse << "," << pps
+              << "," << vpp << "\n";
+      }
+    std::printf("\ntestbed albedo %.2f, %dx%d, %.0f s per run, %d threads, %d run(s) each\n",
+                double(albedo), width, width, seconds, threads, repeat);
+    std::printf("%-22s %10s %9s %11s %12s %12s %10s\n", "configuration", "RMSE", "spp",
+                "paths/s", "vert/path", "MSE ratio", "cost");
+    const double mse0 = t[0].mse / t[0].runs, pps0 = t[0].paths_per_s / t[0].runs;
+    for (std::size_t i = 0; i < list.size(); ++i) {
+      const double n = t[i].runs, mse = t[i].mse / n;
+      std::printf("%-22s %10.3e %9.0f %11.3g %12.2f %11.2fx %9.2fx\n", list[i].name.c_str(),
+                  std::sqrt(mse), t[i].spp / n, t[i].paths_per_s / n, t[i].vertices_per_path / n,
+                  mse0 / mse, pps0 / (t[i].paths_per_s / n));
+    }
+    std::printf("(MSE ratio: the baseline's MSE over this one's at equal time; cost: time per "
+                "camera path relative to the baseline)\n");
+    if (!png.empty()) render::write_png(render::enlarge(render::side_by_side(last, 2), 4), png);
+  } catch (const std::exception& e) {
+    std::fprintf(stderr, "smc-equal-time: %s\n", e.what());
+    return 1;
+  }
+  return 0;
+}

@@ -1,0 +1,88 @@
+// A persistent pool of worker threads for the renderer's passes and the stage merges: the
+// threads start once, then each run() hands every thread (the caller is thread 0) the same job
+// and returns when all have finished it. No allocation per run.
+#pragma once
+
+#include <condition_variable>
+#include <cstddef>
+#include <functional>
+#include <mutex>
+#include <thread>
+#include <vector>
+
+namespace render {
+
+class thread_pool {
+ public:
+  explicit thread_pool(int threads) : threads_(threads < 1 ? 1 : threads) {
+    for (int t = 1; t < threads_; ++t) workers_.emplace_back([this, t] { work(t); });
+  }
+  ~thread_pool() {
+    {
+      std::lock_guard<std::mutex> lock(mutex_);
+      stop_ = true;
+    }
+    wake_.notify_all();
+    for (auto& w : workers_) w.join();
+  }
+  thread_pool(const thread_pool&) = delete;
+  thread_pool& operator=(const thread_pool&) = delete;
+
+  int size() const { return threads_; }
+
+  // job(thread) on every thread at once; returns when all calls have returned.
+  void run(const std::function<void(int)>& job) {
+    if (threads_ == 1) return job(0);
+    {
+      std::lock_guard<std::mutex> lock(mutex_);
+      job_ = &job;
+      pending_ = threads_ - 1;
+      ++generation_;
+    }
+    wake_.notify_all();
+    job(0);
+    std::unique_lock<std::mutex> lock(mutex_);
+    done_.wait(lock, [this] { return pending_ == 0; });
+    job_ = nullptr;
+  }
+
+  // The executor smc::merge_stage takes: f(i) for i in [0, n), spread over the threads.
+  template <typename F>
+  void operator()(std::size_t n, F&& f) {
+    const std::function<void(int)> job = [&](int t) {
+      for (std::size_t i = std::size_t(t); i < n; i += std::size_t(threads_)) f(i);
+    };
+    run(job);
+  }
+
+ private:
+  void work(int t) {
+    unsigned long seen = 0;
+    for (;;) {
+      const std::function<void(int)>* job;
+      {
+        std::unique_lock<std::mutex> lock(mutex_);
+        wake_.wait(lock, [&] { return stop_ || generation_ != seen; });
+        if (stop_) return;
+        seen = generation_;
+        job = job_;
+      }
+      (*job)(t);
+      {
+        std::lock_guard<std::mutex> lock(mutex_);
+        if (--pending_ == 0) done_.notify_one();
+      }
+    }
+  }
+
+  int threads_;
+  std::vector<std::thread> workers_;
+  std::mutex mutex_;
+  std::condition_variable wake_, done_;
+  const std::function<void(int)>* job_ = nullptr;
+  unsigned long generation_ = 0;
+  int pending_ = 0;
+  bool stop_ = false;
+};
+
+}  // namespace render

@@ -1,0 +1,267 @@
+// The query snapshot of a radiance cache: the flat arrays the hot path reads (§4.5 queries),
+// rebuilt at every stage boundary and kept current by immediate records (radiance_cache).
+//
+//   child[n]  : node n's first child, or leaf_bit | slot for a leaf (4 bytes per node);
+//   node[n]   : G of node n (a leaf's mean coefficient; an inner node's, the mean of its eight
+//               children's: the volume average, children have equal volume) and, for a leaf,
+//               its learned residual moment: what a ray's control variate reads per knot;
+//   leaf[slot]: one header per leaf: pointers to its coefficients and PDF tree, its shape, G,
+//               polar values and the learned residual moment, so one query touches the header's
+//               two cache lines and the cells it needs;
+//   grid      : the nodes at depth D = min(deepest leaf, 5) (or the shallower leaves covering
+//               them) on a dense 2^D × 2^D × 2^D grid, so that a point lookup starts at depth D
+//               with one load instead of D dependent steps (at most 128 KB).
+// A leaf_view is one vertex's lookup: it locates the leaf once, then answers any number of
+// queries (sample, pdf, control variate, G): splitting and MIS reuse it.
+//
+// The snapshot holds pointers into the cache's leaves; it is valid while the cache is not
+// refined, moved from or destroyed. radiance_cache rebuilds it whenever that happens.
+#pragma once
+
+#include "smc/bspline_grid.hpp"
+#include "smc/directional_cache.hpp"
+#include "smc/octree.hpp"
+
+#include <cassert>
+#include <cstdint>
+#include <vector>
+
+namespace smc {
+
+template <typename Spectrum>
+struct leaf_header {
+  using pdf_tree = typename directional_cache<Spectrum>::pdf_tree;
+  const Spectrum* coefficients = nullptr;  // W × H, row-major
+  const pdf_tree* pdf = nullptr;           // the q_k
+  grid_shape shape{};
+  std::uint32_t node = 0;     // the octree node of this leaf
+  bool uniform = true;        // samples uniformly (directional_cache::uses_uniform_pdf)
+  Spectrum mean{}, polar0{}, polar1{};
+  float residual_m2 = 0.0f;          // the leaf's learned residual second moment
+  std::uint32_t residual_count = 0;  // and how many residuals it has seen
+
+  void assign(const directional_cache<Spectrum>& c, std::uint32_t n) {
+    coefficients = c.control_variate().data();
+    pdf = &c.pdf_coefficients();
+    shape = c.shape();
+    node = n;
+    refresh(c);
+  }
+  // The values one record can change.
+  void refresh(const directional_cache<Spectrum>& c) {
+    uniform = c.uses_uniform_pdf();
+    mean = c.mean();
+    polar0 = c.control_variate().polar_value(0);
+    polar1 = c.control_variate().polar_value(1);
+    residual_m2 = c.residual_second_moment();
+    residual_count = c.residual_count();
+  }
+};
+
+// One leaf, located once: the cache's own quantities at a vertex (its PDF alone, without a
+// strategy's mixture: that is vertex_view).
+template <typename Spectrum>
+class leaf_view {
+ public:
+  using spectrum = Spectrum;
+  using scalar = scalar_of<Spectrum>;
+
+  using cache = directional_cache<Spectrum>;
+  using sample_result = typename cache::sample_result;
+
+  explicit leaf_view(const leaf_header<Spectrum>& h) : h_(&h) {}
+
+  std::uint32_t node() const { return h_->node; }
+  grid_shape shape() const { return h_->shape; }
+  bool uniform() const { return h_->uniform; }
+  // G = ∫ g̃/4π, the leaf's mean coefficient (§4.1).
+  const Spectrum& mean() const { return h_->mean; }
+  float residual_second_moment() const { return h_->residual_m2; }
+  std::uint32_t residual_count() const { return h_->residual_count; }
+
+  // g̃ at (s, t) or at a direction, of the given order (0 for cv_order::none).
+  template <cv_order Order>
+  Spectrum control_at(const glm::vec2& st) const {
+    return bspline_grid<Spectrum>::template evaluate_raw<Order>(h_->coefficients, h_->shape,
+                                                                 h_->polar0, h_->polar1, st);
+  }
+  template <cv_order Order>
+  Spectrum control(const glm::vec3& w) const {
+    return control_at<Order>(direction_to_st(w));
+  }
+
+  // Density of sample() in cell k and at a direction.
+  float cell_pdf(std::uint32_t k) const { return cache::cell_pdf_of(*h_->pdf, h_->shape, h_->uniform, k); }
+  float pdf(const glm::vec3& w) const { return cell_pdf(cell_of_direction(w, h_->shape)); }
+
+  // ω from the cache's PDF, u ∈ [0, 1)³: u.x the cell, (u.y, u.z) the point inside it.
+  sample_result sample(const glm::vec3& u) const {
+    return cache::sample_of(*h_->pdf, h_->shape, h_->uniform, u);
+  }
+
+ private:
+  const leaf_header<Spectrum>* h_;
+};
+
+// What a point query along a ray reads of node n, in one place.
+template <typename Spectrum>
+struct node_summary {
+  Spectrum mean;                     // G
+  float residual_m2 = 0.0f;          // leaves: the learned residual second moment (0 inner)
+  std::uint32_t residual_count = 0;  // leaves: how many residuals it has seen
+};
+
+template <typename Spectrum>
+class cache_snapshot {
+ public:
+  using index = std::uint32_t;
+  static constexpr index leaf_bit = index(1) << 31;
+
+  static constexpr std::size_t bytes_per_node = sizeof(index) + sizeof(node_summary<Spectrum>);
+
+  // Rebuilds every array from the octree (O(nodes)); capacities follow the octree's, so that
+  // the cache's memory budget can predict them.
+  template <typename Tree>
+  void rebuild(const Tree& tree) {
+    bounds_ = tree.bounds();
+    const auto& nodes = tree.nodes();
+    child_.reserve(tree.node_capacity());
+    node_.reserve(tree.node_capacity());
+    leaf_.reserve(tree.payload_capacity());
+    child_.resize(nodes.size());
+    node_.resize(nodes.size());
+    leaf_.resize(tree.leaf_count());
+    for (index n = 0; n < index(nodes.size()); ++n) {
+      if (nodes[n].first_child != 0) {
+        child_[n] = nodes[n].first_child;
+      } else {
+        child_[n] = leaf_bit | nodes[n].payload;
+        leaf_[nodes[n].payload].assign(tree.payload(n), n);
+        node_[n] = summary(leaf_[nodes[n].payload]);
+      }
+    }
+    // inner means bottom-up: children always have larger indices than their parent
+    for (index n = index(nodes.size()); n-- > 0;)
+      if (nodes[n].first_child != 0) node_[n] = {child_mean(nodes[n].first_child), 0.0f, 0};
+    build_grid(tree);
+  }
+
+  // After one record changed leaf n (immediate learning): its header and its ancestors' G.
+  template <typename Tree>
+  void refresh_leaf(const Tree& tree, index n) {
+    assert(!(child_[n] < leaf_bit));
+    leaf_header<Spectrum>& h = leaf_[child_[n] & ~leaf_bit];
+    h.refresh(tree.payload(n));
+    node_[n] = summary(h);
+    for (index m = n; m != 0;) {
+      m = tree.at(m).parent;
+      node_[m].mean = child_mean(child_[m]);
+    }
+  }
+
+  const aabb& bounds() const { return bounds_; }
+  std::size_t node_count() const { return child_.size(); }
+  bool is_leaf(index n) const { return !(child_[n] < leaf_bit); }
+
+  // The leaf containing x (clamped into the bounds), or the node at `level` above it: from
+  // the grid's node at depth D, then down the tree.
+  index locate(const glm::vec3& x, std::uint32_t level = ~std::uint32_t(0)) const {
+    const glm::vec3 p = bounds_.clamp(x);
+    if (level < grid_depth_)
+      return descend_to(bounds_, p, level, [this](index n) { return first_child(n); });
+    const float cells = float(1u << grid_depth_);
+    std::uint32_t i[3];
+    for (int a = 0; a < 3; ++a) {
+      const float v = (p[a] - bounds_.lower[a]) * grid_scale_[a];
+      i[a] = v < cells ? std::uint32_t(v) : (1u << grid_depth_) - 1;  // p ≥ lower: v ≥ 0
+    }
+    index n = grid_[(((i[2] << grid_depth_) | i[1]) << grid_depth_) | i[0]];
+    if (is_leaf(n)) return n;
+    // an inner node at depth D: continue from its box
+    aabb box;
+    for (int a = 0; a < 3; ++a) {
+      box.lower[a] = bounds_.lower[a] + float(i[a]) * grid_cell_[a];
+      box.upper[a] = box.lower[a] + grid_cell_[a];
+    }
+    return descend_to(box, p, level - grid_depth_, [this](index m) { return first_child(m); }, n);
+  }
+  // G of node n (a leaf's or an inner node's).
+  const Spectrum& mean(index n) const { return node_[n].mean; }
+  const node_summary<Spectrum>& summary(index n) const { return node_[n]; }
+  const leaf_header<Spectrum>& header(index leaf_node) const {
+    assert(is_leaf(leaf_node));
+    return leaf_[child_[leaf_node] & ~leaf_bit];
+  }
+  leaf_view<Spectrum> view(index leaf_node) const { return leaf_view<Spectrum>(header(leaf_node)); }
+  leaf_view<Spectrum> view_at(const glm::vec3& x) const { return view(locate(x)); }
+
+  std::size_t bytes() const {
+    return child_.capacity() * sizeof(index) + node_.capacity() * sizeof(node_summary<Spectrum>) +
+           leaf_.capacity() * sizeof(leaf_header<Spectrum>) + grid_.capacity() * sizeof(index);
+  }
+  // The grid's size in bytes for an octree whose deepest leaf is at `depth`.
+  static std::size_t grid_bytes_for(std::uint32_t depth) {
+    const std::uint32_t d = depth < max_grid_depth ? depth : max_grid_depth;
+    return (std::size_t(1) << (3 * d)) * sizeof(index);
+  }
+  static constexpr std::uint32_t max_grid_depth = 5;
+
+ private:
+  index first_child(index n) const { return child_[n] < leaf_bit ? child_[n] : index(0); }
+
+  // Fills the grid from the tree top-down: a node at depth D, or a shallower leaf, covers
+  // its box's cells.
+  template <typename Tree>
+  void build_grid(const Tree& tree) {
+    const std::uint32_t D = tree.max_depth() < max_grid_depth ? tree.max_depth() : max_grid_depth;
+    grid_depth_ = D;
+    const std::uint32_t res = 1u << D;
+    grid_.assign(std::size_t(1) << (3 * D), 0);
+    for (int a = 0; a < 3; ++a) {
+      grid_cell_[a] = (bounds_.upper[a] - bounds_.lower[a]) / float(res);
+      grid_scale_[a] = float(res) / (bounds_.upper[a] - bounds_.lower[a]);
+    }
+    struct item {
+      index node;
+      std::uint32_t depth, x, y, z;  // the node's first cell, at grid resolution
+    };
+    item stack[8 * max_grid_depth + 8];
+    int top = 0;
+    stack[top++] = {0, 0, 0, 0, 0};
+    while (top > 0) {
+      const item it = stack[--top];
+      const index child = first_child(it.node);
+      if (child == 0 || it.depth == D) {
+        const std::uint32_t size = res >> it.depth;
+        for (std::uint32_t z = it.z; z < it.z + size; ++z)
+          for (std::uint32_t y = it.y; y < it.y + size; ++y)
+            for (std::uint32_t x = it.x; x < it.x + size; ++x)
+              grid_[(((z << D) | y) << D) | x] = it.node;
+        continue;
+      }
+      const std::uint32_t half = res >> (it.depth + 1);
+      for (std::uint32_t o = 0; o < 8; ++o)
+        stack[top++] = {child + o, it.depth + 1, it.x + ((o & 1u) ? half : 0),
+                        it.y + ((o & 2u) ? half : 0), it.z + ((o & 4u) ? half : 0)};
+    }
+  }
+
+  static node_summary<Spectrum> summary(const leaf_header<Spectrum>& h) {
+    return {h.mean, h.residual_m2, h.residual_count};
+  }
+  Spectrum child_mean(index first) const {
+    Spectrum s = node_[first].mean;
+    for (index c = 1; c < 8; ++c) s = s + node_[first + c].mean;
+    return scale(s, 0.125f);
+  }
+
+  aabb bounds_{};
+  std::vector<index> child_;
+  std::vector<node_summary<Spectrum>> node_;
+  std::vector<leaf_header<Spectrum>> leaf_;
+  std::vector<index> grid_;
+  std::uint32_t grid_depth_ = 0;
+  glm::vec3 grid_cell_{1.0f}, grid_scale_{1.0f};
+};
+
+}  // namespace smc

@@ -1,0 +1,67 @@
+// Russian roulette and splitting for the ray estimator (beyond the paper; method.md §9,
+// "Roulette and splitting"). A policy maps what begin() knows about a segment, before any
+// trace, to s, the expected number of continuations (ray_estimator.hpp: n = ⌊s⌋ + [ξ < s - ⌊s⌋],
+// each continuation weighted W/s). Any s > 0 that does not depend on the traced radiance keeps
+// the estimate unbiased; the policies differ only in cost and variance.
+//
+//   residual_roulette      s = W: survival α(1 - T) on a homogeneous segment, continuation
+//                          weight 1 (the default; blind to what the cache knows).
+//   fixed_splitting        s fixed.
+//   efficiency_splitting   EARS-style (Rath et al. 2022): the s that minimises the pixel
+//                          estimator's variance × cost, from the residual second moment the
+//                          leaves learned (M2), the throughput β of this segment to the pixel,
+//                          the pixel's variance V and cost C per sample and the cost C_c of one
+//                          continuation:
+//                            V(s) = V_rest + β²W²·M2/s,  C(s) = C_rest + s·C_c
+//                            d(V·C)/ds = 0  ⇒  s* = β·W·√M2 · √(C / (V·C_c)),
+//                          with V, C taken at the current policy (a fixed point EARS also uses).
+//                          Floors keep young leaves learning (s = W until the leaves along the
+//                          segment have seen min_count residuals) and the clamp [s_min, s_max]
+//                          bounds the feedback (stronger roulette deeper → noisier L → larger M2
+//                          above → more splitting there).
+#pragma once
+
+#include <cmath>
+#include <cstdint>
+
+namespace smc {
+
+struct residual_roulette {
+  template <typename Segment>
+  float operator()(const Segment& seg) const {
+    return seg.weight;
+  }
+};
+
+struct fixed_splitting {
+  float s = 1.0f;
+  template <typename Segment>
+  float operator()(const Segment&) const {
+    return s;
+  }
+};
+
+struct efficiency_splitting {
+  float throughput = 1.0f;        // β: this segment's estimate's factor in the pixel
+  float pixel_variance = 1.0f;    // V: variance of one pixel sample (> 0)
+  float pixel_cost = 1.0f;        // C: cost of one pixel sample
+  float continuation_cost = 1.0f;  // C_c: cost of one continuation with everything below it
+  float s_min = 0.05f, s_max = 4.0f;
+  std::uint32_t min_count = 64;   // residuals a leaf must have seen before M2 is trusted
+
+  // s* for a segment of weight W whose leaves predict the residual moment M2.
+  float factor(float W, float m2) const {
+    if (!(pixel_variance > 0.0f) || !(continuation_cost > 0.0f) || !(m2 >= 0.0f)) return W;
+    const float s = throughput * W * std::sqrt(m2 * pixel_cost / (pixel_variance * continuation_cost));
+    if (!(s == s)) return W;
+    return s < s_min ? s_min : (s > s_max ? s_max : s);
+  }
+
+  template <typename Segment>
+  float operator()(const Segment& seg) const {
+    if (seg.young < min_count) return seg.weight;  // the floor: young leaves keep learning
+    return factor(seg.weight, seg.predicted_m2);
+  }
+};
+
+}  // namespace smc
