@@ -11,6 +11,7 @@ target_include_directories(smc-convergence PRIVATE ${PROJECT_SOURCE_DIR}/tests)
 if(SMC_BUILD_EXAMPLES)  # the Figure 3 study runs the reference integrator
   add_executable(smc-figure3 figure3.cpp)
   target_link_libraries(smc-figure3 PRIVATE smc_render_core CLI11::CLI11 smc_warnings)
+  target_compile_definitions(smc-figure3 PRIVATE SMC_REFERENCE_DIR="${PROJECT_SOURCE_DIR}/docs/data/ref")
   add_executable(smc-equal-time equal_time.cpp)
   target_link_libraries(smc-equal-time PRIVATE smc_render_core CLI11::CLI11 smc_warnings)
 endif()

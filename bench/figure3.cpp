@@ -5,7 +5,8 @@
 //
 //   smc-figure3 [--albedo 1 0.8 0.5] [--estimator free-flight ray-march ray-cv]
 //               [--strategy mc is0_cv1 …] [--max-spp 4096] [--max-seconds 120]
-//               [--ref-spp 65536] [--ref-dir DIR] [--threshold 256] [--defensive 0.1]
+//               [--ref-spp 1048576] [--ref-dir docs/data/ref] [--threshold 128]
+//               [--defensive 0.1]
 //               [--csv figure3.csv] [--threads 2 (reference only)]
 #include "image.hpp"
 #include "progress.hpp"
@@ -72,11 +73,11 @@ int main(int argc, char** argv) {
   std::vector<std::string> estimators{"free-flight", "ray-march", "ray-cv"};
   std::vector<std::string> strategies{"mc", "is0_cv1", "is0_cv2", "is1_cv0", "is1_cv1", "is1_cv2"};
   std::vector<float> defensives{0.1f};
-  std::vector<double> thresholds{256.0};
+  std::vector<double> thresholds{render::render_options().cache.threshold};
   std::vector<int> levels{-1};
-  int max_spp = 4096, ref_spp = 65536, width = 64, threads = 2;
+  int max_spp = 4096, ref_spp = 1 << 20, width = 64, threads = 2;
   double max_seconds = 120.0;
-  std::string ref_dir = ".", csv_path = "figure3.csv";
+  std::string ref_dir = SMC_REFERENCE_DIR, csv_path = "figure3.csv";
   app.add_option("--albedo", albedos)->check(CLI::Range(0.0f, 1.0f));
   app.add_option("--estimator", estimators)
       ->check(CLI::IsMember({"free-flight", "ray-march", "ray-cv"}));

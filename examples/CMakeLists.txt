@@ -4,7 +4,10 @@ target_link_libraries(smc-cache-demo PRIVATE smc::smc smc_warnings)
 add_executable(smc-staged-threads staged_threads.cpp)
 target_link_libraries(smc-staged-threads PRIVATE smc::smc Threads::Threads smc_warnings)
 add_test(NAME staged_threads_example_is_deterministic COMMAND smc-staged-threads)
-target_link_libraries(smc-cache-demo PRIVATE smc::smc smc_warnings)
+
+add_executable(smc-mis-nee mis_nee.cpp)
+target_link_libraries(smc-mis-nee PRIVATE smc::smc smc_warnings)
+add_test(NAME mis_nee_example COMMAND smc-mis-nee)
 
 # The reference integrator (examples/render): a library for the tests and the study, and the
 # smc-render program. CLI11 and libpng come from Debian (libcli11-dev, libpng-dev).
@@ -17,8 +20,10 @@ target_link_libraries(smc-render PRIVATE smc_render_core CLI11::CLI11 smc_warnin
 
 add_executable(smc-demo render/demo.cpp)
 target_link_libraries(smc-demo PRIVATE smc_render_core CLI11::CLI11 smc_warnings)
+target_compile_definitions(smc-demo PRIVATE
+  SMC_DEMO_REFERENCE="${PROJECT_SOURCE_DIR}/docs/data/ref/ref_albedo0.8_64_spp1048576.pfm")
 
-# `cmake --workflow --preset demo` builds this target, which runs the demo (≈ 30 s).
+# `cmake --workflow --preset demo` builds this target, which runs the demo (≈ 20 s).
 add_custom_target(run_demo COMMAND smc-demo --png ${CMAKE_BINARY_DIR}/demo.png USES_TERMINAL
   COMMENT "Running the smc demo: plain MC vs the SMC radiance cache at equal time")
 

@@ -132,6 +132,34 @@ image side_by_side(const std::vector<image>& images, int gap) {
   return out;
 }
 
+image stacked(const std::vector<image>& images, int gap) {
+  int w = 0, h = 0;
+  for (const auto& im : images) {
+    h += im.height + (h ? gap : 0);
+    w = im.width > w ? im.width : w;
+  }
+  image out(w, h);
+  int y0 = 0;
+  for (const auto& im : images) {
+    for (int y = 0; y < im.height; ++y)
+      for (int x = 0; x < im.width; ++x) out.at(x, y0 + y) = im.at(x, y);
+    y0 += im.height + gap;
+  }
+  return out;
+}
+
+image error_image(const image& a, const image& b, float gain) {
+  if (a.width != b.width || a.height != b.height)
+    throw std::runtime_error("error_image: image sizes differ");
+  image out(a.width, a.height);
+  for (std::size_t i = 0; i < a.pixels.size(); ++i) {
+    const glm::vec3 d = a.pixels[i] - b.pixels[i];
+    const float e = gain * (std::abs(d.x) + std::abs(d.y) + std::abs(d.z)) / 3.0f;
+    out.pixels[i] = glm::vec3(e);
+  }
+  return out;
+}
+
 double reference::rmse(const image& img) const {
   if (img.width != mean.width || img.height != mean.height)
     throw std::runtime_error("reference: image sizes differ");

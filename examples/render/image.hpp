@@ -32,8 +32,11 @@ image read_pfm(const std::string& path);
 void write_png(const image& img, const std::string& path, float exposure = 1.0f);
 // Each pixel repeated k × k times (for looking at small renders).
 image enlarge(const image& img, int k);
-// Images side by side with a gap (equal heights).
+// Images side by side with a gap (equal heights), and one above the other.
 image side_by_side(const std::vector<image>& images, int gap = 4);
+image stacked(const std::vector<image>& images, int gap = 4);
+// |a - b| per pixel (mean over channels) × gain, as grey: an error image a person can see.
+image error_image(const image& a, const image& b, float gain);
 
 // A reference image with its per-pixel standard error (scenes.md's error metric).
 struct reference {

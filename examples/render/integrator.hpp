@@ -57,7 +57,9 @@ struct integrator_settings {
   int knots = 4;
   int ray_cv_level = -1;
   splitting_kind splitting = splitting_kind::roulette;
-  float camera_split = 1.0f;  // roulette: s = camera_split·W on the camera segment
+  // s = camera_split·W on the camera segment: its stratified forced points share the camera
+  // ray and its control variate (docs/results.md, "Equal time": 5 is the measured optimum)
+  float camera_split = 5.0f;
   float s_min = 0.05f, s_max = 4.0f;  // efficiency: the clamp of s
   int max_bounces = 1000;
 };
@@ -193,22 +195,15 @@ class integrator {
     if (!scene_.clip(r, t0, t1)) return scene_.background(r.d);
     ++st.segments;
     const glm::vec2 u{rng.next_float(), rng.next_float()};
-    smc::ray_segment<glm::vec3> seg;
-    if (settings_.splitting == splitting_kind::efficiency && guide.variance > 0.0f) {
-      smc::efficiency_splitting policy;
-      policy.throughput = beta;
-      policy.pixel_variance = guide.variance;
-      policy.pixel_cost = guide.cost;
-      policy.continuation_cost = guide.continuation_cost;
-      policy.s_min = settings_.s_min;
-      policy.s_max = settings_.s_max;
-      seg = ray_.begin(r.o, r.d, t0, t1, scene_.sigma_t, scene_.albedo, policy, u);
-    } else {
-      // roulette on the residual (s = W), or s = camera_split·W on the camera segment
-      const float k = bounce == 0 ? settings_.camera_split : 1.0f;
-      seg = ray_.begin(r.o, r.d, t0, t1, scene_.sigma_t, scene_.albedo,
-                       [k](const smc::ray_segment<glm::vec3>& sg) { return k * sg.weight; }, u);
-    }
+    auto begin = [&](const auto& policy) {
+      return ray_.begin(r.o, r.d, t0, t1, scene_.sigma_t, scene_.albedo, policy, u);
+    };
+    // efficiency: EARS below the camera segment; on it too unless camera_split fixes it
+    const bool efficient = settings_.splitting == splitting_kind::efficiency &&
+                           guide.variance > 0.0f && !(bounce == 0 && settings_.camera_split != 1.0f);
+    // roulette on the residual (s = W) below the camera segment, s = camera_split·W on it
+    const auto seg = efficient ? begin(efficiency(beta, guide, bounce))
+                               : begin(smc::residual_splitting{bounce == 0 ? settings_.camera_split : 1.0f});
     glm::vec3 result = seg.base(scene_.background(r.d));
     if (bounce >= settings_.max_bounces) return result;
     for (std::uint32_t j = 0; j < seg.continuations; ++j) {
@@ -219,6 +214,19 @@ class integrator {
       result += ray_.finish(c, L, rec);
     }
     return result;
+  }
+
+  // The efficiency policy of one segment: splitting (s > 1) only on the camera segment, so
+  // that the path tree cannot grow without bound (s_max_deep ≤ 1 below it: roulette only).
+  smc::efficiency_splitting efficiency(float beta, const pixel_guide& guide, int bounce) const {
+    smc::efficiency_splitting policy;
+    policy.throughput = beta;
+    policy.pixel_variance = guide.variance;
+    policy.pixel_cost = guide.cost;
+    policy.continuation_cost = guide.continuation_cost;
+    policy.s_min = settings_.s_min;
+    policy.s_max = bounce == 0 ? settings_.s_max : std::min(settings_.s_max, 1.0f);
+    return policy;
   }
 
   static glm::vec3 next3(smc::pcg32& rng) {

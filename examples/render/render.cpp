@@ -17,9 +17,10 @@ int main(int argc, char** argv) {
   std::string scene_name = "testbed", strategy = "is1_cv2", estimator = "ray-cv", output, png;
   float albedo = 0.8f;
   int width = 64, height = 64, spp = 0, threads = 1;
-  double time_budget = 0.0, threshold = 256.0, budget_mb = 1024.0;
+  const render::render_options defaults;
+  double time_budget = 0.0, threshold = defaults.cache.threshold, budget_mb = 1024.0;
   std::uint64_t seed = 1;
-  std::uint32_t max_depth = 8;
+  std::uint32_t max_depth = defaults.cache.max_depth;
   render::integrator_settings settings;
   bool quiet = false;
   std::string learning = "staged", save_cache, load_cache;
@@ -61,7 +62,7 @@ int main(int argc, char** argv) {
   app.add_option("--threshold", threshold, "refinement criterion T (mean record counter)")
       ->check(CLI::Range(1.0, 1e12));
   app.add_option("--max-depth", max_depth, "octree depth bound")->check(CLI::Range(0u, 12u));
-  std::uint32_t max_dir_depth = 12;
+  std::uint32_t max_dir_depth = defaults.cache.max_directional_depth;
   app.add_option("--max-directional-depth", max_dir_depth,
                  "depth after which splits are spatial only (directional resolution capped at "
                  "2^(d+1) x 2^d)")

@@ -32,6 +32,14 @@ namespace render {
 enum class learning_mode { staged, immediate };
 
 struct render_options {
+  // The reference renderer's cache: smaller than the library's default (spatial depth 4,
+  // directional resolution capped at 16 × 8, T = 128), the fastest at equal time on the
+  // test-bed (docs/results.md, "Equal time").
+  render_options() {
+    cache.threshold = 128.0;
+    cache.max_depth = 4;
+    cache.max_directional_depth = 3;
+  }
   int width = 64, height = 64;
   learning_mode learning = learning_mode::staged;
   int stage_spp = 1;  // passes per stage (staged learning)

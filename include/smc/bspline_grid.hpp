@@ -61,28 +61,28 @@ class bspline_grid {
       if (row == shape_.height - 1) add_to(row_sum_[1], c, delta);
     }
     coeffs_[k] = value;
-    refresh_derived(row == 0, row == shape_.height - 1);
   }
 
-  // Mean of all coefficients = G for the isotropic phase function, O(1) (kept as a spectrum
-  // next to the exact double sum it is rounded from).
-  const Spectrum& mean() const { return mean_; }
+  // Mean of all coefficients = G for the isotropic phase function, O(1) (rounded from the
+  // exact double sum; the query snapshot keeps it per leaf).
+  Spectrum mean() const { return scaled(sum_, inv_size_); }
 
   // Polar values P_0 (t = 0) and P_1 (t = 1).
-  const Spectrum& polar_value(int pole) const {
+  Spectrum polar_value(int pole) const {
     assert(pole == 0 || pole == 1);
-    return polar_[pole];
+    return scaled(row_sum_[pole], 1.0 / double(shape_.width));
   }
 
   // g̃ at st for the given order (order none returns 0).
   template <cv_order Order>
   Spectrum evaluate(const glm::vec2& st) const {
-    return evaluate_raw<Order>(coeffs_.data(), shape_, polar_[0], polar_[1], st);
+    if constexpr (Order == cv_order::linear) return evaluate_linear(st);
+    return evaluate_raw<Order>(coeffs_.data(), shape_, coeffs_[0], coeffs_[0], st);
   }
 
   // Order-1 (bilinear) reconstruction.
   Spectrum evaluate_linear(const glm::vec2& st) const {
-    return bilinear_at(coeffs_.data(), shape_, polar_[0], polar_[1], st);
+    return bilinear_at(coeffs_.data(), shape_, polar_value(0), polar_value(1), st);
   }
 
   // g̃ of order `Order` from raw grid data (coefficients, shape, polar values): the one
@@ -158,7 +158,6 @@ class bspline_grid {
         if (row == shape_.height - 1) add_to(row_sum_[1], c, v);
       }
     }
-    refresh_derived(true, true);
   }
 
   std::size_t bytes() const { return coeffs_.capacity() * sizeof(Spectrum); }
@@ -173,11 +172,6 @@ class bspline_grid {
   }
   static void add_to(wide& w, int c, double v) {
     wide_traits::set(w, c, wide_traits::get(w, c) + v);
-  }
-  void refresh_derived(bool first_row, bool last_row) {
-    mean_ = scaled(sum_, inv_size_);
-    if (first_row) polar_[0] = scaled(row_sum_[0], 1.0 / double(shape_.width));
-    if (last_row) polar_[1] = scaled(row_sum_[1], 1.0 / double(shape_.width));
   }
   static Spectrum scaled(const wide& w, double f) {
     Spectrum s = traits::zero();
@@ -195,8 +189,6 @@ class bspline_grid {
   wide sum_{};
   wide row_sum_[2]{};
   double inv_size_ = 1.0;
-  Spectrum mean_ = traits::zero();
-  Spectrum polar_[2] = {traits::zero(), traits::zero()};
 };
 
 }  // namespace smc

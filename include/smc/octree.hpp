@@ -41,11 +41,13 @@ struct aabb {
     return p.x >= lower.x && p.x <= upper.x && p.y >= lower.y && p.y <= upper.y && p.z >= lower.z &&
            p.z <= upper.z;
   }
-  // The nearest point of the box (NaN coordinates → the lower corner's).
+  // The nearest point of the box (NaN coordinates → the lower corner's). Branch-free.
   glm::vec3 clamp(const glm::vec3& p) const {
     glm::vec3 q;
-    for (int a = 0; a < 3; ++a)
-      q[a] = p[a] >= lower[a] ? (p[a] <= upper[a] ? p[a] : upper[a]) : lower[a];
+    for (int a = 0; a < 3; ++a) {
+      const float v = p[a] > lower[a] ? p[a] : lower[a];  // NaN → lower
+      q[a] = v < upper[a] ? v : upper[a];
+    }
     return q;
   }
   // The octant-th eighth of the box.

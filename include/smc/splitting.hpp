@@ -6,6 +6,9 @@
 //
 //   residual_roulette      s = W: survival α(1 - T) on a homogeneous segment, continuation
 //                          weight 1 (the default; blind to what the cache knows).
+//   residual_splitting     s = k·W: k > 1 splits (smc-render uses k = 5 on the camera
+//                          segment, whose stratified forced points then share one camera ray
+//                          and one control variate: docs/results.md, "Equal time").
 //   fixed_splitting        s fixed.
 //   efficiency_splitting   EARS-style (Rath et al. 2022): the s that minimises the pixel
 //                          estimator's variance × cost, from the residual second moment the
@@ -30,6 +33,14 @@ struct residual_roulette {
   template <typename Segment>
   float operator()(const Segment& seg) const {
     return seg.weight;
+  }
+};
+
+struct residual_splitting {
+  float k = 1.0f;
+  template <typename Segment>
+  float operator()(const Segment& seg) const {
+    return k * seg.weight;
   }
 };
 
