@@ -30,7 +30,9 @@ endforeach()
 
 # The reference integrator's tests (examples/render), when the examples are built.
 if(SMC_BUILD_EXAMPLES)
-  add_executable(test_render test_render.cpp)
-  target_link_libraries(test_render PRIVATE smc_test_main smc_render_core smc_warnings)
-  catch_discover_tests(test_render PROPERTIES TIMEOUT 300)
+  foreach(name test_render test_wavefront)
+    add_executable(${name} ${name}.cpp)
+    target_link_libraries(${name} PRIVATE smc_test_main smc_render_core smc_warnings)
+    catch_discover_tests(${name} PROPERTIES TIMEOUT 300)
+  endforeach()
 endif()

@@ -138,6 +138,36 @@ inline chi2_result chi2_test(const std::vector<double>& observed,
   return res;
 }
 
+// Mean and batch-means standard error of a stream of estimates: n values in 200 batches (the
+// caller sizes n); the batch means of a learning cache's estimates are uncorrelated enough,
+// and the t-test on them has 199 degrees of freedom.
+struct batch_stat {
+  static constexpr int batches = 200;
+  std::vector<double> batch;
+  double sum = 0.0;
+  int in_batch = 0, per_batch;
+  explicit batch_stat(int n) : per_batch(n / batches) {}
+  void add(double v) {
+    sum += v;
+    if (++in_batch == per_batch) {
+      batch.push_back(sum / per_batch);
+      sum = 0.0;
+      in_batch = 0;
+    }
+  }
+  double mean() const {
+    double m = 0.0;
+    for (double b : batch) m += b;
+    return m / double(batch.size());
+  }
+  double standard_error() const {
+    const double m = mean();
+    double v = 0.0;
+    for (double b : batch) v += (b - m) * (b - m);
+    return std::sqrt(v / (double(batch.size()) * double(batch.size() - 1)));
+  }
+};
+
 // Significance per statistical test: with fixed seeds, a correct implementation passes a
 // single test with probability 1 - 1e-8, so the whole suite (< 100 such tests) fails less
 // than once in 10^6 runs.

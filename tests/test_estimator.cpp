@@ -3,6 +3,7 @@
 #include "smc/estimator.hpp"
 #include "smc/random.hpp"
 
+#include "allocation_counter.hpp"
 #include "fields.hpp"
 #include "statistics.hpp"
 
@@ -15,42 +16,11 @@
 #include <new>
 #include <vector>
 
-// Counts heap allocations, to show that begin() allocates nothing. Sanitizer builds replace
-// operator new themselves, so there the count is not available (the release run checks it).
-#if defined(__SANITIZE_ADDRESS__) || defined(__SANITIZE_THREAD__)
-#define SMC_TEST_COUNTS_ALLOCATIONS 0
-#elif defined(__has_feature)
-#if __has_feature(address_sanitizer) || __has_feature(thread_sanitizer)
-#define SMC_TEST_COUNTS_ALLOCATIONS 0
-#endif
-#endif
-#ifndef SMC_TEST_COUNTS_ALLOCATIONS
-#define SMC_TEST_COUNTS_ALLOCATIONS 1
-#endif
-
-// g++ sees our operator delete (free) inlined against library allocations and warns; the
-// pair is consistent (our new is malloc).
-#if defined(__GNUC__) && !defined(__clang__)
-#pragma GCC diagnostic ignored "-Wmismatched-new-delete"
-#endif
-
-static std::atomic<std::uint64_t> g_allocations{0};
-#if SMC_TEST_COUNTS_ALLOCATIONS
-void* operator new(std::size_t n) {
-  ++g_allocations;
-  if (void* p = std::malloc(n ? n : 1)) return p;
-  throw std::bad_alloc();
-}
-void operator delete(void* p) noexcept { std::free(p); }
-void operator delete(void* p, std::size_t) noexcept { std::free(p); }
-#endif
-
 using namespace smc;
 using smc_test::field_kind;
 
 namespace {
 
-constexpr int kBatches = 200;
 // z threshold for a mean whose standard error comes from 200 batch means (t with 199 degrees
 // of freedom): P(|t| ≥ 6) ≈ 1e-8 per test, under 1e-6 for the whole file's ~100 tests.
 constexpr double kBatchZ = 6.0;
@@ -66,32 +36,7 @@ glm::vec3 random_point(pcg32& rng) {
   return glm::vec3(rng.next_float(), rng.next_float(), rng.next_float()) * 2.0f - 1.0f;
 }
 
-// Mean and batch-means standard error of a weighted channel sum w·(estimate - exact).
-struct batch_stat {
-  std::vector<double> batch;
-  double sum = 0.0;
-  int in_batch = 0, per_batch;
-  explicit batch_stat(int n) : per_batch(n / kBatches) {}
-  void add(double v) {
-    sum += v;
-    if (++in_batch == per_batch) {
-      batch.push_back(sum / per_batch);
-      sum = 0.0;
-      in_batch = 0;
-    }
-  }
-  double mean() const {
-    double m = 0.0;
-    for (double b : batch) m += b;
-    return m / double(batch.size());
-  }
-  double standard_error() const {
-    const double m = mean();
-    double v = 0.0;
-    for (double b : batch) v += (b - m) * (b - m);
-    return std::sqrt(v / (double(batch.size()) * double(batch.size() - 1)));
-  }
-};
+using batch_stat = smc_test::batch_stat;
 
 const glm::dvec3 kChannelWeights(1.0, 2.0, 3.0);  // a weighted sum also catches swapped channels
 

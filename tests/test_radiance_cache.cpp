@@ -1,6 +1,8 @@
 #include "smc/radiance_cache.hpp"
 #include "smc/random.hpp"
 
+#include "allocation_counter.hpp"
+
 #include <catch2/catch.hpp>
 
 #include <glm/geometric.hpp>
@@ -11,32 +13,6 @@
 #include <limits>
 #include <new>
 #include <utility>
-
-// Counts heap allocations (a move must make none). Sanitizer builds replace operator new
-// themselves, so there the count is not available (the release run checks it).
-#if defined(__SANITIZE_ADDRESS__) || defined(__SANITIZE_THREAD__)
-#define SMC_TEST_COUNTS_ALLOCATIONS 0
-#elif defined(__has_feature)
-#if __has_feature(address_sanitizer) || __has_feature(thread_sanitizer)
-#define SMC_TEST_COUNTS_ALLOCATIONS 0
-#endif
-#endif
-#ifndef SMC_TEST_COUNTS_ALLOCATIONS
-#define SMC_TEST_COUNTS_ALLOCATIONS 1
-#endif
-#if defined(__GNUC__) && !defined(__clang__)
-#pragma GCC diagnostic ignored "-Wmismatched-new-delete"
-#endif
-static std::atomic<std::uint64_t> g_allocations{0};
-#if SMC_TEST_COUNTS_ALLOCATIONS
-void* operator new(std::size_t n) {
-  ++g_allocations;
-  if (void* p = std::malloc(n ? n : 1)) return p;
-  throw std::bad_alloc();
-}
-void operator delete(void* p) noexcept { std::free(p); }
-void operator delete(void* p, std::size_t) noexcept { std::free(p); }
-#endif
 
 using namespace smc;
 

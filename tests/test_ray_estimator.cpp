@@ -20,7 +20,6 @@ using smc_test::field_kind;
 
 namespace {
 
-constexpr int kBatches = 200;
 constexpr double kBatchZ = 6.0;  // t with 199 dof: P(|t| ≥ 6) ≈ 1e-8 per check
 const glm::dvec3 kWeights(1.0, 2.0, 3.0);
 
@@ -53,31 +52,7 @@ glm::dvec3 exact_segment(const medium& m, const glm::vec3& o, const glm::vec3& d
   return behind * std::exp(-tau) + A * integral;
 }
 
-struct batch_stat {
-  std::vector<double> batch;
-  double sum = 0.0;
-  int in_batch = 0, per_batch;
-  explicit batch_stat(int n) : per_batch(n / kBatches) {}
-  void add(double v) {
-    sum += v;
-    if (++in_batch == per_batch) {
-      batch.push_back(sum / per_batch);
-      sum = 0.0;
-      in_batch = 0;
-    }
-  }
-  double mean() const {
-    double m = 0.0;
-    for (double b : batch) m += b;
-    return m / double(batch.size());
-  }
-  double standard_error() const {
-    const double m = mean();
-    double v = 0.0;
-    for (double b : batch) v += (b - m) * (b - m);
-    return std::sqrt(v / (double(batch.size()) * double(batch.size() - 1)));
-  }
-};
+using batch_stat = smc_test::batch_stat;
 
 radiance_cache_config config(const aabb& bounds) {
   radiance_cache_config c;

@@ -3,6 +3,7 @@
 #include "smc/estimator.hpp"
 #include "smc/random.hpp"
 
+#include "cache_compare.hpp"
 #include "fields.hpp"
 
 #include <catch2/catch.hpp>
@@ -53,22 +54,6 @@ radiance_cache<glm::vec3> learn(unsigned threads, unsigned merge_threads, int st
   return cache;
 }
 
-bool same(const radiance_cache<glm::vec3>& a, const radiance_cache<glm::vec3>& b) {
-  if (a.stats().nodes != b.stats().nodes || a.stats().records != b.stats().records) return false;
-  bool eq = true;
-  a.tree().for_each_leaf([&](std::uint32_t n, const directional_cache<glm::vec3>& leaf) {
-    const auto& other = b.leaf(n);
-    if (!(other.shape() == leaf.shape())) {
-      eq = false;
-      return;
-    }
-    for (std::uint32_t k = 0; k < leaf.cells(); ++k)
-      eq &= other.coefficient(k) == leaf.coefficient(k) &&
-            other.pdf_coefficient(k) == leaf.pdf_coefficient(k) &&
-            other.counter(k) == leaf.counter(k);
-  });
-  return eq;
-}
 }  // namespace
 
 TEST_CASE("staged merge: identical caches for 1 and 2 threads (threads)", "[recorder]") {
@@ -77,8 +62,8 @@ TEST_CASE("staged merge: identical caches for 1 and 2 threads (threads)", "[reco
   const auto two_serial_merge = learn(2, 1, 6, 4000);
   CHECK(one.stats().splits > 0);
   CHECK(one.stats().records == 6u * 4000u * 2u);
-  CHECK(same(one, two));
-  CHECK(same(one, two_serial_merge));
+  CHECK(smc_test::same_cache(one, two));
+  CHECK(smc_test::same_cache(one, two_serial_merge));
 }
 
 TEST_CASE("a stage's queries see one immutable cache (threads)", "[recorder]") {

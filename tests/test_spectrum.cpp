@@ -13,10 +13,13 @@
 #include <sstream>
 #include <vector>
 
-// A user spectrum: five channels in a plain struct, with exactly the documented operations.
-struct five_band {
-  float v[5];
+// A user spectrum: five channels in a plain struct, with exactly the documented operations;
+// its exact sums are the same struct of doubles.
+template <typename T>
+struct bands {
+  T v[5];
 };
+using five_band = bands<float>;
 inline five_band operator+(const five_band& a, const five_band& b) {
   five_band r;
   for (int c = 0; c < 5; ++c) r.v[c] = a.v[c] + b.v[c];
@@ -32,34 +35,20 @@ inline five_band operator*(const five_band& a, float s) {
   for (int c = 0; c < 5; ++c) r.v[c] = a.v[c] * s;
   return r;
 }
-// its exact sums: a five-channel spectrum of doubles
-struct five_band_wide {
-  double v[5];
-};
-template <>
-struct smc::spectrum_traits<five_band> {
-  using scalar = float;
-  using wide = five_band_wide;
+template <typename T>
+struct smc::spectrum_traits<bands<T>> {
+  using scalar = T;
+  using wide = bands<double>;
   static constexpr int channels = 5;
-  static five_band zero() { return five_band{{0, 0, 0, 0, 0}}; }
-  static float get(const five_band& s, int c) { return s.v[c]; }
-  static void set(five_band& s, int c, float x) { s.v[c] = x; }
-};
-template <>
-struct smc::spectrum_traits<five_band_wide> {
-  using scalar = double;
-  using wide = five_band_wide;
-  static constexpr int channels = 5;
-  static five_band_wide zero() { return five_band_wide{{0, 0, 0, 0, 0}}; }
-  static double get(const five_band_wide& s, int c) { return s.v[c]; }
-  static void set(five_band_wide& s, int c, double x) { s.v[c] = x; }
+  static bands<T> zero() { return bands<T>{{0, 0, 0, 0, 0}}; }
+  static T get(const bands<T>& s, int c) { return s.v[c]; }
+  static void set(bands<T>& s, int c, T x) { s.v[c] = x; }
 };
 
 using namespace smc;
 
 namespace {
 
-constexpr int kBatches = 200;
 constexpr double kBatchZ = 6.0;
 
 // The RGB test field spread over the spectrum's channels (channel c gets RGB channel c mod 3).
@@ -91,25 +80,16 @@ void check_inscatter_unbiased() {
   const glm::dvec3 exact = smc_test::exact_integral(smc_test::field_kind::smooth, hg, wo);
   pcg32 rng(900, 3);
   const int n = 60000;
-  std::vector<double> batch;
-  double sum = 0.0;
+  smc_test::batch_stat stat(n);
   for (int i = 0; i < n; ++i) {
     const glm::vec3 x = glm::vec3(rng.next_float(), rng.next_float(), rng.next_float()) * 2.0f - 1.0f;
     const auto s = est.begin(x, wo, hg, {rng.next_float(), rng.next_float(), rng.next_float()});
     const glm::vec3 L = smc_test::field(smc_test::field_kind::smooth, s.direction()) *
                         (0.5f + rng.next_float());
-    sum += weighted(est.finish(s, to_spectrum<S>(L), rec), exact);
-    if ((i + 1) % (n / kBatches) == 0) {
-      batch.push_back(sum / (n / kBatches));
-      sum = 0.0;
-    }
+    stat.add(weighted(est.finish(s, to_spectrum<S>(L), rec), exact));
   }
-  double m = 0.0, v = 0.0;
-  for (double b : batch) m += b / double(batch.size());
-  for (double b : batch) v += (b - m) * (b - m);
-  const double se = std::sqrt(v / (double(batch.size()) * double(batch.size() - 1)));
-  INFO("channels " << channels_of<S> << ": bias " << m << " se " << se);
-  CHECK(std::abs(m) <= kBatchZ * se);
+  INFO("channels " << channels_of<S> << ": bias " << stat.mean() << " se " << stat.standard_error());
+  CHECK(std::abs(stat.mean()) <= kBatchZ * stat.standard_error());
   CHECK(cache.stats().splits > 0);
 }
 

@@ -116,37 +116,28 @@ image enlarge(const image& img, int k) {
   return out;
 }
 
-image side_by_side(const std::vector<image>& images, int gap) {
-  int w = 0, h = 0;
+namespace {
+// Images in a row (horizontal) or a column, with a gap, aligned at the top-left.
+image tile(const std::vector<image>& images, int gap, bool horizontal) {
+  int along = 0, across = 0;
   for (const auto& im : images) {
-    w += im.width + (w ? gap : 0);
-    h = im.height > h ? im.height : h;
+    along += (horizontal ? im.width : im.height) + (along ? gap : 0);
+    across = std::max(across, horizontal ? im.height : im.width);
   }
-  image out(w, h);
-  int x0 = 0;
+  image out(horizontal ? along : across, horizontal ? across : along);
+  int at = 0;
   for (const auto& im : images) {
     for (int y = 0; y < im.height; ++y)
-      for (int x = 0; x < im.width; ++x) out.at(x0 + x, y) = im.at(x, y);
-    x0 += im.width + gap;
+      for (int x = 0; x < im.width; ++x)
+        out.at(horizontal ? at + x : x, horizontal ? y : at + y) = im.at(x, y);
+    at += (horizontal ? im.width : im.height) + gap;
   }
   return out;
 }
+}  // namespace
 
-image stacked(const std::vector<image>& images, int gap) {
-  int w = 0, h = 0;
-  for (const auto& im : images) {
-    h += im.height + (h ? gap : 0);
-    w = im.width > w ? im.width : w;
-  }
-  image out(w, h);
-  int y0 = 0;
-  for (const auto& im : images) {
-    for (int y = 0; y < im.height; ++y)
-      for (int x = 0; x < im.width; ++x) out.at(x, y0 + y) = im.at(x, y);
-    y0 += im.height + gap;
-  }
-  return out;
-}
+image side_by_side(const std::vector<image>& images, int gap) { return tile(images, gap, true); }
+image stacked(const std::vector<image>& images, int gap) { return tile(images, gap, false); }
 
 image error_image(const image& a, const image& b, float gain) {
   if (a.width != b.width || a.height != b.height)
