@@ -1,4 +1,4 @@
-// Benchmarks of one leaf's directional cache (issue: Foundation §7): sample, pdf, radiance,
+// Benchmarks of one leaf's directional cache: sample, pdf, radiance,
 // record and refine for N = 2 ... 2^17 cells, the partial-sum tree against a linear CDF scan
 // (the naive resampling the paper argues against), bucket sizes, float vs double storage, and
 // reusing the query's g̃ for the record.

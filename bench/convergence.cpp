@@ -1,4 +1,4 @@
-// Order-of-convergence study (issue: 5D cache §6): RMSE of the in-scatter estimate vs the
+// Order-of-convergence study: RMSE of the in-scatter estimate vs the
 // number of samples N (×4 steps) for the six strategies on the analytic fields, over
 // independent runs, with the fitted log-log slope (the order of convergence; plain MC: 0.5).
 // All estimates are at one point, so the leaf there refines as the paper's cache does.

@@ -219,3 +219,36 @@ TEST_CASE("the memory limit bounds what load reads", "[serialize]") {
   CHECK_THROWS_WITH(load_string(file, file.size() / 2), Catch::Contains("memory limit"));
   CHECK_NOTHROW(load_string(file, file.size()));
 }
+
+TEST_CASE("a version 1 file (no directional depth, no residual moments) still loads",
+          "[serialize]") {
+  // Rewrite a version 2 file as version 1 would have stored it: no max directional depth in
+  // the configuration, no residual moment in the leaves' headers.
+  const auto cache = learned<glm::vec3>(3000);
+  const std::string v2 = saved(cache);
+  auto get_u32 = [&](std::size_t at) {
+    std::uint32_t v = 0;
+    for (int i = 0; i < 4; ++i) v |= std::uint32_t(static_cast<unsigned char>(v2[at + std::size_t(i)])) << (8 * i);
+    return v;
+  };
+  const std::size_t dir_depth = 8 + 12 + 24 + 8 + 4;
+  const std::size_t nodes = cache.tree().nodes().size();
+  std::string v1 = v2.substr(0, dir_depth) + v2.substr(dir_depth + 4, kNodes + 16 * nodes - dir_depth - 4);
+  std::size_t at = kNodes + 16 * nodes;
+  for (std::size_t leaf = 0; leaf < cache.tree().payloads().size(); ++leaf) {
+    const std::uint64_t cells = std::uint64_t(get_u32(at)) * get_u32(at + 4);
+    v1 += v2.substr(at, 9);                                     // W, H, uniform
+    v1 += v2.substr(at + kLeafHeader, std::size_t(cells) * 20);  // cells: c (3), q, C
+    at += kLeafHeader + std::size_t(cells) * 20;
+  }
+  REQUIRE(at + 8 == v2.size());
+  v1 += std::string(8, '\0');
+  put_u32(v1, 8, 1);
+  const auto loaded = load_string(with_checksum(v1));
+  CHECK(loaded.stats().nodes == cache.stats().nodes);
+  CHECK(loaded.stats().records == cache.stats().records);
+  CHECK(loaded.config().max_directional_depth == radiance_cache_config().max_directional_depth);
+  const glm::vec3 x(0.1f, 0.2f, 0.3f), w = glm::normalize(glm::vec3(1, 2, 3));
+  CHECK(loaded.leaf(loaded.leaf_at(x)).pdf(w) == cache.leaf(cache.leaf_at(x)).pdf(w));
+  CHECK(loaded.leaf(loaded.leaf_at(x)).residual_count() == 0);
+}
