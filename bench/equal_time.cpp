@@ -8,7 +8,8 @@
 //       --config "mc: strategy=mc estimator=free-flight" --config "smc: strategy=is1_cv2"
 //       --csv out.csv --png out.png
 //
-// A configuration is "name: key=value ...", keys: strategy, estimator, knots, level, step,
+// A configuration is "name: key=value ...", keys: strategy, estimator, knots, deep-knots,
+// level, step,
 // defensive, threshold, max-depth, dir-depth, splitting (roulette|efficiency), split
 // (roulette: expected continuations per unit of W at the camera segment), s-max, learning
 // (staged|immediate), stage-spp. Unset keys keep smc-render's
@@ -54,19 +55,25 @@ configuration parse(const std::string& text, const render::render_options& base)
         throw std::invalid_argument("unknown estimator " + v);
     } else if (k == "knots")
       o.integrator.knots = std::stoi(v);
+    else if (k == "deep-knots")
+      o.integrator.deep_knots = std::stoi(v);
     else if (k == "level")
       o.integrator.ray_cv_level = std::stoi(v);
     else if (k == "step")
       o.integrator.optical_step = std::stof(v);
     else if (k == "defensive")
       o.integrator.defensive = std::stof(v);
-    else if (k == "split")
+    else if (k == "split") {
       o.integrator.camera_split = std::stof(v);
+      if (!(o.integrator.camera_split > 0.0f)) throw std::invalid_argument("split must be > 0");
+    }
     else if (k == "splitting")
       o.integrator.splitting = v == "efficiency" ? render::splitting_kind::efficiency
                                                  : render::splitting_kind::roulette;
-    else if (k == "s-max")
+    else if (k == "s-max") {
       o.integrator.s_max = std::stof(v);
+      if (!(o.integrator.s_max > 0.0f)) throw std::invalid_argument("s-max must be > 0");
+    }
     else if (k == "threshold")
       o.cache.threshold = std::stod(v);
     else if (k == "max-depth")

@@ -7,7 +7,8 @@
 //               [--strategy mc is0_cv1 …] [--max-spp 4096] [--max-seconds 120]
 //               [--ref-spp 1048576] [--ref-dir docs/data/ref] [--threshold 128]
 //               [--defensive 0.1]
-//               [--csv figure3.csv] [--threads 2 (reference only)]
+//               [--csv figure3.csv] [--threads 2 (references, staged renders)]
+//               [--learning immediate|staged]
 #include "image.hpp"
 #include "progress.hpp"
 #include "renderer.hpp"
@@ -96,7 +97,7 @@ int main(int argc, char** argv) {
   app.add_option("--ref-spp", ref_spp)->check(CLI::Range(1, 1 << 24));
   app.add_option("--ref-dir", ref_dir);
   app.add_option("--width", width)->check(CLI::Range(4, 1024));
-  app.add_option("--threads", threads, "threads for the reference render")
+  app.add_option("--threads", threads, "threads for the reference and staged renders")
       ->check(CLI::Range(1, 64));
   app.add_option("--csv", csv_path);
   std::string learning = "immediate";
@@ -138,6 +139,7 @@ int main(int argc, char** argv) {
               opt.learning = learning == "staged" ? render::learning_mode::staged
                                                   : render::learning_mode::immediate;
               opt.stage_spp = stage_spp;
+              if (opt.learning == render::learning_mode::staged) opt.threads = threads;
               opt.cache.threshold = threshold;
               opt.seed = 7;
               render::render_session s(scene, opt);

@@ -1,8 +1,8 @@
 // Next-event estimation combined with cache sampling by multiple importance sampling (the
 // recipe of docs/embedding.md, "MIS with next-event estimation"), at scattering vertices in a
-// fog box lit by two spherical lights outside it: a small, bright one above (cache sampling
-// rarely hits it, NEE does) and a large, dim one just below (NEE by area sampling is noisy so
-// close to it, directional sampling is not), under a dim sky.
+// fog box lit by two spherical lights: a small, bright one above the vertices (cache
+// sampling rarely hits it, NEE does) and a large, dim one just below them (NEE by area
+// sampling is noisy so close to it, directional sampling is not), under a dim sky.
 //
 // At a vertex x the in-scattered radiance is F = ∫ f, f = L(x, ω)·Φ. With the vertex's view of
 // the cache (one lookup: its sample/pdf pair and the control variate g = g̃/4π, G = ∫ g) and a
@@ -57,8 +57,8 @@ struct scene {
     return t;
   }
   // The radiance arriving at x from ω, single scattering: the first light hit or the sky,
-  // attenuated by the fog inside the box (x inside the box; the lights are outside it, the
-  // large one partly inside).
+  // attenuated by the fog on the way (x in the box; the lights do not occlude each other's
+  // emission beyond the first hit).
   glm::vec3 radiance(const glm::vec3& x, const glm::vec3& w) const {
     float t = exit_distance(x, w);
     glm::vec3 L = sky;

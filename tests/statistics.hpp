@@ -168,6 +168,13 @@ struct batch_stat {
   }
 };
 
+// worst = max(worst, v), except that a NaN v (or an earlier NaN) sticks, so a later
+// CHECK(worst <= tol) fails on it (std::max(worst, NaN) would return worst).
+template <typename T>
+void keep_worst(T& worst, T v) {
+  if (worst == worst && !(v <= worst)) worst = v;
+}
+
 // Significance per statistical test: with fixed seeds, a correct implementation passes a
 // single test with probability 1 - 1e-8, so the whole suite (< 100 such tests) fails less
 // than once in 10^6 runs.

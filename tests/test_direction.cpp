@@ -1,6 +1,8 @@
 #include "smc/direction.hpp"
 #include "smc/random.hpp"
 
+#include "statistics.hpp"
+
 #include <catch2/catch.hpp>
 
 #include <glm/geometric.hpp>
@@ -31,7 +33,7 @@ TEST_CASE("direction <-> (s, t) round-trips over 10^6 random directions", "[dire
     REQUIRE(st.y >= 0.0f);
     REQUIRE(st.y <= 1.0f);
     const glm::vec3 back = st_to_direction(st);
-    worst_dir = std::max(worst_dir, glm::length(back - w));
+    smc_test::keep_worst(worst_dir, glm::length(back - w));
     // the other way round, from a random (s, t)
     const glm::vec2 st2{rng.next_float(), rng.next_float()};
     const glm::vec2 st2b = direction_to_st(st_to_direction(st2));

@@ -303,3 +303,27 @@ TEST_CASE("the snapshot agrees with the octree and the leaves", "[radiance_cache
           1e-6f * (1.0f + glm::length(rebuilt.snapshot().mean(p))));
   }
 }
+
+TEST_CASE("the snapshot's grid agrees with the octree for bounds that are not dyadic",
+          "[radiance_cache]") {
+  radiance_cache_config c = config(24, 6);
+  c.bounds = {glm::vec3(-1.3f, 0.1f, -5.0f), glm::vec3(2.7f, 0.35f, 5.0f)};
+  radiance_cache<glm::vec3> cache(c);
+  pcg32 rng(72, 1);
+  auto point = [&] {
+    return c.bounds.lower + glm::vec3(rng.next_float(), rng.next_float() * rng.next_float(),
+                                      rng.next_float()) * c.bounds.extent();
+  };
+  for (int i = 0; i < 60000; ++i) {
+    const glm::vec3 w = uniform_sphere(rng);
+    cache.record<cv_order::linear>(point(), w, field(w));
+  }
+  REQUIRE(cache.stats().depth >= 3);
+  std::uint64_t differ = 0;
+  for (int i = 0; i < 20000; ++i) {
+    const glm::vec3 x = point();
+    differ += cache.snapshot().locate(x) != cache.tree().locate(x).leaf;
+  }
+  // only points within float rounding of a splitting plane may go either way
+  CHECK(differ <= 2);
+}

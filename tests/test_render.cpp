@@ -94,7 +94,7 @@ TEST_CASE("albedo 0: every estimate is the analytic chord formula", "[render]") 
           const ray r = cam.generate(int(rng.next_uint() % 16), int(rng.next_uint() % 16),
                                      rng.next_float(), rng.next_float());
           const glm::vec3 L = integ.radiance(r, rng, rec, st);
-          worst = std::max(worst, glm::length(L - chord_value(scene, r)));
+          smc_test::keep_worst(worst, glm::length(L - chord_value(scene, r)));
         }
       });
       INFO(estimator_name(kind) << " " << strategy);
@@ -121,7 +121,7 @@ TEST_CASE("albedo 0: every estimate is the analytic chord formula", "[render]") 
         }
       const double var = second.z - exact.z * exact.z;  // blue: the largest channel
       const double z = (double(img.at(x, y).z) - exact.z) / std::sqrt(std::max(var, 1e-12) / spp);
-      worst_z = std::max(worst_z, std::abs(z));
+      smc_test::keep_worst(worst_z, std::abs(z));
     }
   // 256 pixels: per-pixel threshold at 1e-8/256 two-sided
   CHECK(worst_z <= 6.6);
@@ -134,7 +134,7 @@ TEST_CASE("albedo 1 with a constant background: energy is conserved", "[render]"
   for (estimator_kind kind : {estimator_kind::free_flight, estimator_kind::ray_march}) {
     const image img = render_spp(scene, small("mc", kind, 5), 8);
     float worst = 0.0f;
-    for (const auto& p : img.pixels) worst = std::max(worst, glm::length(p - c));
+    for (const auto& p : img.pixels) smc_test::keep_worst(worst, glm::length(p - c));
     INFO(estimator_name(kind));
     CHECK(worst <= 1e-4f);
   }
@@ -153,7 +153,7 @@ TEST_CASE("albedo 1 with a constant background: energy is conserved", "[render]"
       const image img = render_spp(scene, small(strategy, kind, 7), 16);
       float worst = 0.0f;
       for (const auto& p : img.pixels)
-        worst = std::max(worst, glm::length(p - c) / std::sqrt(3.0f));
+        smc_test::keep_worst(worst, glm::length(p - c) / std::sqrt(3.0f));
       CHECK(worst <= (kind == estimator_kind::ray_cv ? 2.5f : 0.6f));
     }
 }
@@ -272,7 +272,7 @@ TEST_CASE("a tiny memory budget stops refinement and the render stays unbiased",
     o.cache.memory_budget = budget;
     render_session s(scene, o);
     for (int i = 0; i < 48; ++i) s.run_pass();
-    worst_bytes = std::max(worst_bytes, s.cache().stats().bytes);
+    smc_test::keep_worst(worst_bytes, s.cache().stats().bytes);
     refused += s.cache().stats().refused_budget;
     m.insert(m.end(), s.pass_means().begin(), s.pass_means().end());
   }

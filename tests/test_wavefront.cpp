@@ -8,6 +8,8 @@
 
 #include "cache_compare.hpp"
 
+#include "statistics.hpp"
+
 #include <catch2/catch.hpp>
 
 #include <cmath>
@@ -122,7 +124,7 @@ TEST_CASE("free flight: the wavefront recipe records exactly what the recursion 
     const ray r = cam.generate(i % 16, (i / 16) % 16, 0.5f, 0.5f);
     const glm::vec3 v1 = recursive.radiance(r, g1, ra, st);
     const glm::vec3 v2 = free_flight_wavefront(scene, est, r, g2, rb, path);
-    worst = std::max(worst, double(glm::length(v1 - v2) / (1e-3f + glm::length(v1))));
+    smc_test::keep_worst(worst, double(glm::length(v1 - v2) / (1e-3f + glm::length(v1))));
   }
   CHECK(a.stats().splits > 0);
   CHECK(smc_test::same_cache(a, b));
@@ -149,8 +151,8 @@ TEST_CASE("ray-cv: the wavefront recipe records exactly what the recursion does"
     const glm::vec3 v1 = recursive.radiance(r, g1, ra, st);
     glm::vec3 walked;
     const glm::vec3 v2 = ray_cv_wavefront(scene, est, r, g2, rb, path, bases, &walked);
-    worst = std::max(worst, double(glm::length(v1 - v2) / (1e-3f + glm::length(v1))));
-    worst_walk = std::max(worst_walk, double(glm::length(v1 - walked)));
+    smc_test::keep_worst(worst, double(glm::length(v1 - v2) / (1e-3f + glm::length(v1))));
+    smc_test::keep_worst(worst_walk, double(glm::length(v1 - walked)));
   }
   CHECK(a.stats().splits > 0);
   CHECK(smc_test::same_cache(a, b));

@@ -161,6 +161,7 @@ double reference::rmse(const image& img) const {
       s += d * d;
     }
   const double mse = s / (3.0 * double(img.pixels.size()));
+  if (!(mse >= 0.0)) return mse;  // NaN pixels: NaN, never a perfect score
   return std::sqrt(std::max(0.0, mse - noise_mse));
 }
 

@@ -55,6 +55,7 @@ struct integrator_settings {
   // ray-cv: G' through K knots along the ray (knots > 0), or (knots = 0) piecewise constant
   // on the octree nodes; either reads the nodes at ray_cv_level (-1: the leaves)
   int knots = 4;
+  int deep_knots = 0;  // knots of the segments below the camera's (0: the same as knots)
   int ray_cv_level = -1;
   splitting_kind splitting = splitting_kind::roulette;
   // s = camera_split·W on the camera segment: its stratified forced points share the camera
@@ -100,14 +101,16 @@ class integrator {
         settings_(s),
         inscatter_(cache, s.defensive),
         step_(cache, s.defensive),
-        ray_(cache, ray_config(s)) {}
+        ray_(cache, ray_config(s)),
+        deep_(cache, ray_config(s, true)) {}
 
-  static smc::ray_cv_config ray_config(const integrator_settings& s) {
+  static smc::ray_cv_config ray_config(const integrator_settings& s, bool deep = false) {
     smc::ray_cv_config c;
     c.defensive = s.defensive;
-    c.control = s.knots > 0 ? smc::ray_cv_config::control_kind::knots
-                            : smc::ray_cv_config::control_kind::octree;
-    if (s.knots > 0) c.knots = std::uint32_t(s.knots);
+    const int knots = deep && s.deep_knots > 0 ? s.deep_knots : s.knots;
+    c.control = knots > 0 ? smc::ray_cv_config::control_kind::knots
+                          : smc::ray_cv_config::control_kind::octree;
+    if (knots > 0) c.knots = std::uint32_t(knots);
     c.level = s.ray_cv_level < 0 ? ~std::uint32_t(0) : std::uint32_t(s.ray_cv_level);
     return c;
   }
@@ -195,8 +198,9 @@ class integrator {
     if (!scene_.clip(r, t0, t1)) return scene_.background(r.d);
     ++st.segments;
     const glm::vec2 u{rng.next_float(), rng.next_float()};
+    const smc::ray_estimator<Strategy>& est = bounce == 0 ? ray_ : deep_;
     auto begin = [&](const auto& policy) {
-      return ray_.begin(r.o, r.d, t0, t1, scene_.sigma_t, scene_.albedo, policy, u);
+      return est.begin(r.o, r.d, t0, t1, scene_.sigma_t, scene_.albedo, policy, u);
     };
     // efficiency: EARS below the camera segment; on it too unless camera_split fixes it
     const bool efficient = settings_.splitting == splitting_kind::efficiency &&
@@ -207,11 +211,11 @@ class integrator {
     glm::vec3 result = seg.base(scene_.background(r.d));
     if (bounce >= settings_.max_bounces) return result;
     for (std::uint32_t j = 0; j < seg.continuations; ++j) {
-      const auto c = ray_.scatter(seg, j, phase_, next3(rng));
+      const auto c = est.scatter(seg, j, phase_, next3(rng));
       note(st, c.scatter);
       const glm::vec3 L =
           ray_cv({c.position(), c.direction()}, rng, rec, st, bounce + 1, beta * c.weight(), guide);
-      result += ray_.finish(c, L, rec);
+      result += est.finish(c, L, rec);
     }
     return result;
   }
@@ -240,7 +244,7 @@ class integrator {
   smc::isotropic_phase phase_;
   smc::inscatter_estimator<Strategy> inscatter_;
   smc::step_estimator<Strategy> step_;
-  smc::ray_estimator<Strategy> ray_;
+  smc::ray_estimator<Strategy> ray_, deep_;  // the camera segment's, and the others'
 };
 
 }  // namespace render

@@ -45,6 +45,9 @@ int main(int argc, char** argv) {
                  "ray-cv: G' through this many knots along the ray (0: piecewise constant on the "
                  "octree nodes of --ray-cv-level)")
       ->check(CLI::Range(0, 8));
+  app.add_option("--deep-knots", settings.deep_knots,
+                 "ray-cv: knots of the segments below the camera's (0: as --knots)")
+      ->check(CLI::Range(0, 8));
   app.add_option("--ray-cv-level", settings.ray_cv_level,
                  "ray-cv: the octree level G' reads (-1: the leaves)")
       ->check(CLI::Range(-1, 12));
@@ -55,8 +58,9 @@ int main(int argc, char** argv) {
       ->check(CLI::IsMember({"roulette", "efficiency"}));
   app.add_option("--camera-split", settings.camera_split,
                  "roulette: s = this x W on the camera segment (splitting above 1/W)")
-      ->check(CLI::Range(0.0f, 8.0f));
-  app.add_option("--s-max", settings.s_max, "efficiency: the largest s")->check(CLI::Range(0.0f, 8.0f));
+      ->check(CLI::Range(1e-3f, 8.0f));
+  app.add_option("--s-max", settings.s_max, "efficiency: the largest s")
+      ->check(CLI::Range(1e-3f, 8.0f));
   app.add_option("--defensive", settings.defensive, "is1 mixture weight of phase sampling")
       ->check(CLI::Range(0.0f, 1.0f));
   app.add_option("--threshold", threshold, "refinement criterion T (mean record counter)")

@@ -61,6 +61,8 @@ inline std::uint64_t mix64(std::uint64_t x) {
 
 class render_session {
  public:
+  render_session(const render_session&) = delete;  // trace_ captures this
+  render_session& operator=(const render_session&) = delete;
   render_session(const testbed& scene, const render_options& opt)
       : scene_(scene),
         opt_(opt),

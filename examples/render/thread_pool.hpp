@@ -1,10 +1,12 @@
 // A persistent pool of worker threads for the renderer's passes and the stage merges: the
 // threads start once, then each run() hands every thread (the caller is thread 0) the same job
-// and returns when all have finished it. No allocation per run.
+// and returns when all have finished it. No allocation per run. An exception in the job (on
+// any thread) is rethrown by run() once every thread has finished.
 #pragma once
 
 #include <condition_variable>
 #include <cstddef>
+#include <exception>
 #include <functional>
 #include <mutex>
 #include <thread>
@@ -37,13 +39,21 @@ class thread_pool {
       std::lock_guard<std::mutex> lock(mutex_);
       job_ = &job;
       pending_ = threads_ - 1;
+      error_ = nullptr;
       ++generation_;
     }
     wake_.notify_all();
-    job(0);
+    std::exception_ptr mine;
+    try {
+      job(0);
+    } catch (...) {
+      mine = std::current_exception();
+    }
     std::unique_lock<std::mutex> lock(mutex_);
-    done_.wait(lock, [this] { return pending_ == 0; });
+    done_.wait(lock, [this] { return pending_ == 0; });  // the workers never outlive the job
     job_ = nullptr;
+    if (mine) std::rethrow_exception(mine);
+    if (error_) std::rethrow_exception(error_);
   }
 
   // The executor smc::merge_stage takes: f(i) for i in [0, n), spread over the threads.
@@ -67,9 +77,15 @@ class thread_pool {
         seen = generation_;
         job = job_;
       }
-      (*job)(t);
+      std::exception_ptr failed;
+      try {
+        (*job)(t);
+      } catch (...) {
+        failed = std::current_exception();
+      }
       {
         std::lock_guard<std::mutex> lock(mutex_);
+        if (failed && !error_) error_ = failed;
         if (--pending_ == 0) done_.notify_one();
       }
     }
@@ -82,6 +98,7 @@ class thread_pool {
   const std::function<void(int)>* job_ = nullptr;
   unsigned long generation_ = 0;
   int pending_ = 0;
+  std::exception_ptr error_;
   bool stop_ = false;
 };
 

@@ -363,15 +363,14 @@ class radiance_cache {
     const std::size_t leaf_cap = grown(tree_.payload_capacity(), leaves_needed);
     // the octree's arrays and the snapshot's, which follows their capacities
     const std::size_t arrays_now = tree_.bytes() + snapshot_.bytes();
-    const std::size_t arrays_after = node_cap * (sizeof(typename tree_type::node) +
-                                                 cache_snapshot<Spectrum>::bytes_per_node) +
-                                     leaf_cap * (sizeof(leaf_cache) + sizeof(leaf_header<Spectrum>));
-    // the snapshot's grid grows when the split makes the tree deeper
+    // (and the snapshot's grid, which grows when the split makes the tree deeper)
     const std::uint32_t depth_after = std::max(tree_.max_depth(), tree_.depth(n) + 1);
-    const std::size_t grid_growth = cache_snapshot<Spectrum>::grid_bytes_for(depth_after) -
-                                    cache_snapshot<Spectrum>::grid_bytes_for(tree_.max_depth());
-    const std::size_t after = bytes() - c.heap_bytes() + 8 * cache_bytes +
-                              (arrays_after - arrays_now) + grid_growth;
+    const std::size_t arrays_after =
+        node_cap * (sizeof(typename tree_type::node) + cache_snapshot<Spectrum>::bytes_per_node) +
+        leaf_cap * (sizeof(leaf_cache) + sizeof(leaf_header<Spectrum>)) +
+        cache_snapshot<Spectrum>::grid_bytes_for(depth_after);
+    const std::size_t after =
+        bytes() - c.heap_bytes() + 8 * cache_bytes + arrays_after - arrays_now;
     // The refined parent exists next to its 8 copies for a moment: count that peak too.
     const std::size_t peak = after + cache_bytes + 8 * sizeof(leaf_cache);
     if (peak > config_.memory_budget) {

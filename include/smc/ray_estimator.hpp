@@ -157,7 +157,10 @@ class ray_estimator {
       seg.young = info.residual_count;
     }
     // the continuations: s from the policy, then n and the stratified forced points
-    const float s = float(policy(static_cast<const segment&>(seg)));
+    // (an s ≤ 0 or NaN would drop the residual, a bias: such a policy falls back to s = W)
+    float s = float(policy(static_cast<const segment&>(seg)));
+    assert(s > 0.0f);
+    if (!(s > 0.0f)) s = seg.weight;
     const float s_max = float(segment::max_continuations);
     seg.splitting = s > 0.0f ? (s < s_max ? s : s_max) : 0.0f;
     const auto whole = std::uint32_t(seg.splitting);
@@ -206,12 +209,15 @@ class ray_estimator {
 
   // Continuation j's share of the segment's estimate for the traced L, (W/s)(L̂_i - G'), and
   // its record (L at x_j, ω_i; the leaf learns the squared residual (L̂_i - G')²).
+  // A non-finite L is rejected, counted, and contributes a zero residual.
   template <typename Recorder>
   Spectrum finish(const continuation& c, const Spectrum& L, Recorder& rec) const {
-    const Spectrum residual = inscatter_.value(c.scatter, L) - c.g_prime;
     if (!is_finite(L)) {
       rec.reject();
-    } else if constexpr (Strategy::uses_cache) {
+      return spectrum_traits<Spectrum>::zero();
+    }
+    const Spectrum residual = inscatter_.value(c.scatter, L) - c.g_prime;
+    if constexpr (Strategy::uses_cache) {
       const auto& s = c.scatter;
       rec.template record<Strategy::control_variate>(vertex_record<Spectrum>{
           s.position, s.wi, L, s.g_radiance, s.leaf, s.shape, s.cell,
@@ -310,12 +316,10 @@ class ray_estimator {
               const float e_out = std::exp(-sigma * (b - start));
               const float mass = alpha * E_in * (e_in - e_out);
               sum = sum + scale(snap.mean(node), mass);
-              if (snap.is_leaf(node)) {
-                const auto& info = snap.summary(node);
-                m2 += double(mass) * double(info.residual_m2);
-                mass_sum += double(mass);
-                seg.young = info.residual_count < seg.young ? info.residual_count : seg.young;
-              }
+              const auto& info = snap.summary(node);
+              m2 += double(mass) * double(info.residual_m2);
+              mass_sum += double(mass);
+              seg.young = info.residual_count < seg.young ? info.residual_count : seg.young;
               e_in = e_out;
             });
       }

@@ -17,6 +17,7 @@
 #include "smc/radiance_cache.hpp"
 
 #include <algorithm>
+#include <cassert>
 #include <cstdint>
 #include <thread>
 #include <vector>
@@ -176,8 +177,13 @@ stage_summary merge_stage(radiance_cache<Spectrum>& cache,
         return a->key != b->key ? a->key < b->key : a->index < b->index;
       });
     }
-    // the leaves' records are contiguous in leaf order: one pass, prefetching ahead
+    // the leaves' records are contiguous in leaf order: one pass, prefetching ahead. Keys must
+    // be unique per path (begin_path): equal (key, index) pairs would make the order, and so
+    // the cache, depend on how paths were spread over threads.
     const std::uint32_t begin = start[touched[first]], end = start[touched[last - 1] + 1];
+    for (std::uint32_t i = begin; i + 1 < end; ++i)
+      assert(sorted[i]->leaf != sorted[i + 1]->leaf || sorted[i]->key != sorted[i + 1]->key ||
+             sorted[i]->index != sorted[i + 1]->index);
     constexpr std::uint32_t ahead = 6;
     for (std::uint32_t i = begin; i < end; ++i) {
       if (i + ahead < end) cache.prefetch_record(sorted[i + ahead]->leaf, sorted[i + ahead]->cell);

@@ -3,8 +3,8 @@
 //
 //   child[n]  : node n's first child, or leaf_bit | slot for a leaf (4 bytes per node);
 //   node[n]   : G of node n (a leaf's mean coefficient; an inner node's, the mean of its eight
-//               children's: the volume average, children have equal volume) and, for a leaf,
-//               its learned residual moment: what a ray's control variate reads per knot;
+//               children's: the volume average, children have equal volume) and its learned
+//               residual moment (inner: the children's mean): what a ray's G' reads per knot;
 //   leaf[slot]: one header per leaf: pointers to its coefficients and PDF tree, its shape, G,
 //               polar values and the learned residual moment, so one query touches the header's
 //               two cache lines and the cells it needs;
@@ -107,8 +107,8 @@ class leaf_view {
 template <typename Spectrum>
 struct node_summary {
   Spectrum mean;                     // G
-  float residual_m2 = 0.0f;          // leaves: the learned residual second moment (0 inner)
-  std::uint32_t residual_count = 0;  // leaves: how many residuals it has seen
+  float residual_m2 = 0.0f;          // the learned residual second moment (inner: the mean)
+  std::uint32_t residual_count = 0;  // how many residuals it has seen (inner: the least)
 };
 
 template <typename Spectrum>
@@ -142,7 +142,7 @@ class cache_snapshot {
     }
     // inner means bottom-up: children always have larger indices than their parent
     for (index n = index(nodes.size()); n-- > 0;)
-      if (nodes[n].first_child != 0) node_[n] = {child_mean(nodes[n].first_child), 0.0f, 0};
+      if (nodes[n].first_child != 0) node_[n] = inner_summary(nodes[n].first_child);
     build_grid(tree);
   }
 
@@ -155,7 +155,7 @@ class cache_snapshot {
     node_[n] = summary(h);
     for (index m = n; m != 0;) {
       m = tree.at(m).parent;
-      node_[m].mean = child_mean(child_[m]);
+      node_[m] = inner_summary(child_[m]);
     }
   }
 
@@ -249,10 +249,18 @@ class cache_snapshot {
   static node_summary<Spectrum> summary(const leaf_header<Spectrum>& h) {
     return {h.mean, h.residual_m2, h.residual_count};
   }
-  Spectrum child_mean(index first) const {
-    Spectrum s = node_[first].mean;
-    for (index c = 1; c < 8; ++c) s = s + node_[first + c].mean;
-    return scale(s, 0.125f);
+  // An inner node: the mean of its children's G and residual moments, the least count.
+  node_summary<Spectrum> inner_summary(index first) const {
+    node_summary<Spectrum> s = node_[first];
+    for (index c = 1; c < 8; ++c) {
+      const auto& o = node_[first + c];
+      s.mean = s.mean + o.mean;
+      s.residual_m2 += o.residual_m2;
+      s.residual_count = o.residual_count < s.residual_count ? o.residual_count : s.residual_count;
+    }
+    s.mean = scale(s.mean, 0.125f);
+    s.residual_m2 *= 0.125f;
+    return s;
   }
 
   aabb bounds_{};
