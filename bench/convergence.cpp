@@ -78,23 +78,29 @@ std::vector<double> study(field_kind f, const options& opt, const std::vector<lo
 
 int main(int argc, char** argv) {
   options opt;
-  for (int i = 1; i + 1 < argc; i += 2) {
-    if (!std::strcmp(argv[i], "--runs"))
-      opt.runs = std::atoi(argv[i + 1]);
-    else if (!std::strcmp(argv[i], "--max-n"))
-      opt.max_n = std::atol(argv[i + 1]);
-    else if (!std::strcmp(argv[i], "--threshold"))
-      opt.threshold = std::atof(argv[i + 1]);
-    else if (!std::strcmp(argv[i], "--noise"))
-      opt.noise = float(std::atof(argv[i + 1]));
-    else if (!std::strcmp(argv[i], "--csv"))
-      opt.csv = argv[i + 1];
-    else {
+  for (int i = 1; i < argc; i += 2) {
+    // A flag without a value (--help, or a value missing) prints the usage rather than running.
+    const char* value = i + 1 < argc ? argv[i + 1] : nullptr;
+    const bool known = value && (!std::strcmp(argv[i], "--runs") ||
+                                 !std::strcmp(argv[i], "--max-n") ||
+                                 !std::strcmp(argv[i], "--threshold") ||
+                                 !std::strcmp(argv[i], "--noise") || !std::strcmp(argv[i], "--csv"));
+    if (!known) {
       std::fprintf(stderr,
                    "usage: %s [--runs R] [--max-n N] [--threshold T] [--noise A] [--csv file]\n",
                    argv[0]);
       return 2;
     }
+    if (!std::strcmp(argv[i], "--runs"))
+      opt.runs = std::atoi(value);
+    else if (!std::strcmp(argv[i], "--max-n"))
+      opt.max_n = std::atol(value);
+    else if (!std::strcmp(argv[i], "--threshold"))
+      opt.threshold = std::atof(value);
+    else if (!std::strcmp(argv[i], "--noise"))
+      opt.noise = float(std::atof(value));
+    else
+      opt.csv = value;
   }
   std::vector<long> checkpoints;
   for (long n = 4; n <= opt.max_n; n *= 4) checkpoints.push_back(n);

@@ -118,6 +118,11 @@ class render_session {
     }
     const bool guided = opt_.integrator.splitting == splitting_kind::efficiency && spp_ >= 8;
     const std::function<void(int)> work = [&](int thread) {
+      // Per-path counters live on this thread's stack and are written back once: adjacent
+      // per-thread slots updated per path share a cache line (false sharing serialised the
+      // threads: 2 threads ran plain MC no faster than 1).
+      path_stats local;
+      double local_sum = 0.0;
       for (int t; (t = next.fetch_add(1)) < tiles;) {
         const int x0 = (t % tiles_x) * opt_.tile, y0 = (t / tiles_x) * opt_.tile;
         for (int y = y0; y < std::min(y0 + opt_.tile, opt_.height); ++y)
@@ -128,7 +133,7 @@ class render_session {
             const std::uint64_t key = std::uint64_t(spp_) * sums_.size() + pixel;
             pixel_guide g = guide;
             g.variance = guided ? variance_[pixel] : 0.0f;
-            const glm::dvec3 L(trace_(r, rng, stats[std::size_t(thread)], thread, key, g));
+            const glm::dvec3 L(trace_(r, rng, local, thread, key, g));
             sums_[pixel] += L;
             squares_[pixel] += L * L;
             // the sample variance of recent samples (an exponential window of 64 passes)
@@ -137,9 +142,11 @@ class render_session {
             const double dev = (L.x + L.y + L.z) / 3.0 - mean;
             const double w = 1.0 / double(std::min(spp_ + 1, 64));
             variance_[pixel] = float((1.0 - w) * double(variance_[pixel]) + w * dev * dev);
-            pass_sum[std::size_t(thread)] += L.x + L.y + L.z;
+            local_sum += L.x + L.y + L.z;
           }
       }
+      stats[std::size_t(thread)] = local;
+      pass_sum[std::size_t(thread)] = local_sum;
     };
     pool_->run(work);
     for (const auto& s : stats) stats_.merge(s);

@@ -1,9 +1,13 @@
 // A persistent pool of worker threads for the renderer's passes and the stage merges: the
 // threads start once, then each run() hands every thread (the caller is thread 0) the same job
 // and returns when all have finished it. No allocation per run. An exception in the job (on
-// any thread) is rethrown by run() once every thread has finished.
+// any thread) is rethrown by run() once every thread has finished. Waiting threads spin for
+// up to ~0.2 ms on an atomic copy of the state before they block: a pass of a small image
+// lasts about a millisecond, and waking a blocked thread can take a tenth of that or more.
 #pragma once
 
+#include <atomic>
+#include <chrono>
 #include <condition_variable>
 #include <cstddef>
 #include <exception>
@@ -39,8 +43,10 @@ class thread_pool {
       std::lock_guard<std::mutex> lock(mutex_);
       job_ = &job;
       pending_ = threads_ - 1;
+      pending_seen_.store(pending_, std::memory_order_relaxed);
       error_ = nullptr;
       ++generation_;
+      generation_seen_.store(generation_, std::memory_order_release);
     }
     wake_.notify_all();
     std::exception_ptr mine;
@@ -49,6 +55,7 @@ class thread_pool {
     } catch (...) {
       mine = std::current_exception();
     }
+    spin_until([this] { return pending_seen_.load(std::memory_order_acquire) == 0; });
     std::unique_lock<std::mutex> lock(mutex_);
     done_.wait(lock, [this] { return pending_ == 0; });  // the workers never outlive the job
     job_ = nullptr;
@@ -70,6 +77,7 @@ class thread_pool {
     unsigned long seen = 0;
     for (;;) {
       const std::function<void(int)>* job;
+      spin_until([&] { return generation_seen_.load(std::memory_order_acquire) != seen; });
       {
         std::unique_lock<std::mutex> lock(mutex_);
         wake_.wait(lock, [&] { return stop_ || generation_ != seen; });
@@ -86,9 +94,17 @@ class thread_pool {
       {
         std::lock_guard<std::mutex> lock(mutex_);
         if (failed && !error_) error_ = failed;
-        if (--pending_ == 0) done_.notify_one();
+        pending_seen_.store(--pending_, std::memory_order_release);
+        if (pending_ == 0) done_.notify_one();
       }
     }
+  }
+
+  // Spins while !ready() for at most ~0.2 ms; the caller then checks under the mutex anyway.
+  template <typename Ready>
+  static void spin_until(Ready ready) {
+    const auto until = std::chrono::steady_clock::now() + std::chrono::microseconds(200);
+    while (!ready() && std::chrono::steady_clock::now() < until) std::this_thread::yield();
   }
 
   int threads_;
@@ -98,6 +114,8 @@ class thread_pool {
   const std::function<void(int)>* job_ = nullptr;
   unsigned long generation_ = 0;
   int pending_ = 0;
+  std::atomic<unsigned long> generation_seen_{0};  // copies of generation_ and pending_ for
+  std::atomic<int> pending_seen_{0};               // the spin; the truth is under mutex_
   std::exception_ptr error_;
   bool stop_ = false;
 };

@@ -76,8 +76,10 @@ struct staged_record {
   Spectrum control;
 };
 
+// One per thread. Aligned to a cache line so that a vector of them (one per thread) does not
+// share a line between threads: the counters are written on every record.
 template <typename Spectrum = glm::vec3>
-class staged_recorder {
+class alignas(64) staged_recorder {
  public:
   // Starts a path: its records are keyed (key, 0), (key, 1), ... in the order they arrive,
   // which for a fixed cache and fixed random numbers is the same on every run.
