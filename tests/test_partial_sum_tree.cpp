@@ -53,6 +53,37 @@ TEMPLATE_TEST_CASE("partial sums are exact after random updates", "[partial_sum_
   }
 }
 
+TEMPLATE_TEST_CASE("deferred writes then flush() make the tree set() makes, bit for bit",
+                   "[partial_sum_tree]", tree_f1, tree_f4, tree_f8, tree_d4, tree_f3) {
+  using T = typename TestType::value_type;
+  pcg32 rng(9, 9);
+  for (std::uint32_t n : {1u, 2u, 7u, 33u, 128u, 1000u}) {
+    TestType direct(n), deferred(n);
+    for (int batch = 0; batch < 300; ++batch) {
+      const std::uint32_t writes = 1 + rng.next_uint() % 12;
+      for (std::uint32_t w = 0; w < writes; ++w) {
+        const std::uint32_t i = rng.next_uint() % n;
+        // values over many decades, zeros included: the rounding of every prefix is exercised
+        const float e = rng.next_float();
+        const T v = e < 0.1f ? T(0) : T(std::ldexp(rng.next_float(), -int(rng.next_uint() % 40)));
+        direct.set(i, v);
+        deferred.set_deferred(i, v);
+      }
+      CHECK(deferred.pending());
+      deferred.flush();
+      CHECK_FALSE(deferred.pending());
+      bool same = direct.total() == deferred.total();
+      for (std::uint32_t i = 0; i < n; ++i)
+        same = same && direct.probability(i) == deferred.probability(i);
+      for (int k = 0; k < 8; ++k) {
+        const T u = T(rng.next_float());
+        same = same && direct.sample(u).leaf == deferred.sample(u).leaf;
+      }
+      REQUIRE(same);
+    }
+  }
+}
+
 TEMPLATE_TEST_CASE("sampling frequencies follow the leaf values (chi2)", "[partial_sum_tree]",
                    tree_f1, tree_f4, tree_f8, tree_d4, tree_f3) {
   using T = typename TestType::value_type;

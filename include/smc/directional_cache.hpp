@@ -184,8 +184,11 @@ class directional_cache {
   }
 
   // Adds a record to cell k with the control-variate value g already evaluated (e.g. the g̃
-  // an estimator computed at query time, to save a second evaluation).
-  bool record_in_cell(std::uint32_t k, const Spectrum& L, const Spectrum& g) {
+  // an estimator computed at query time, to save a second evaluation). With defer_pdf the
+  // PDF tree's sums wait for flush_pdf() (a batch of records, e.g. one leaf's in a merge);
+  // sample() and pdf() must not be called in between.
+  bool record_in_cell(std::uint32_t k, const Spectrum& L, const Spectrum& g,
+                      bool defer_pdf = false) {
     assert(k < cells());
     if (!is_finite(L) || !is_finite(g)) return reject();
     const counter_type C = counters_[k];
@@ -211,13 +214,16 @@ class directional_cache {
       }
     }
     grid_.set(k, c);
-    set_q(k, q_new);
+    set_q(k, q_new, defer_pdf);
     if (C != std::numeric_limits<counter_type>::max()) {
       counters_[k] = C + 1;
       ++counter_sum_;
     }
     return true;
   }
+
+  // Brings the PDF tree up to date after record_in_cell(..., defer_pdf = true).
+  void flush_pdf() { tree_.flush(); }
 
   // The residual second moment its estimators reported (recorder.hpp), a running mean over the
   // same learning window; 0 before the first report.
@@ -288,9 +294,12 @@ class directional_cache {
     ++rejected_;
     return false;
   }
-  void set_q(std::uint32_t k, scalar q) {
+  void set_q(std::uint32_t k, scalar q, bool defer = false) {
     const bool was_zero = !(tree_.leaf(k) > scalar(0));
-    tree_.set(k, q);
+    if (defer)
+      tree_.set_deferred(k, q);
+    else
+      tree_.set(k, q);
     const bool is_zero = !(tree_.leaf(k) > scalar(0));
     zero_q_cells_ += std::uint32_t(is_zero) - std::uint32_t(was_zero);
   }

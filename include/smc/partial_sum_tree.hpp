@@ -83,7 +83,10 @@ class partial_sum_tree {
   }
 
   // Σ of all leaves, O(1).
-  T total() const { return sums_[offset_[levels_] + K - 1]; }
+  T total() const {
+    assert(!pending());
+    return sums_[offset_[levels_] + K - 1];
+  }
 
   // Sets leaf i in O(B + K log_K N).
   void set(std::uint32_t i, T value) {
@@ -94,6 +97,34 @@ class partial_sum_tree {
   }
 
   void add(std::uint32_t i, T delta) { set(i, leaves_[i] + delta); }
+
+  // Sets leaf i and leaves the sums above it to flush() (O(1)): a batch of writes then costs
+  // one pass over the buckets it spans instead of one serial chain per write. Until flush(),
+  // sample(), probability() and total() must not be called (asserted).
+  void set_deferred(std::uint32_t i, T value) {
+    assert(i < n_);
+    assert(std::isfinite(value) && value >= T(0));
+    leaves_[i] = sanitize(value);
+    const std::uint32_t b = i / B;
+    dirty_lo_ = b < dirty_lo_ ? b : dirty_lo_;
+    dirty_hi_ = b + 1 > dirty_hi_ ? b + 1 : dirty_hi_;
+  }
+  // Recomputes the sums above the leaves set since the last flush: the same arithmetic as
+  // set(), so the tree is bit for bit what the writes one by one would have made.
+  void flush() {
+    std::uint32_t lo = dirty_lo_, hi = dirty_hi_;
+    if (lo >= hi) return;
+    for (std::uint32_t b = lo; b < hi; ++b) sums_[b] = bucket_sum(b);
+    for (std::uint32_t l = 1; l <= levels_; ++l) {
+      const std::uint32_t g_lo = lo / K, g_hi = (hi - 1) / K + 1;
+      for (std::uint32_t g = g_lo; g < g_hi; ++g) rebuild_group(l, g, g == g_lo ? lo % K : 0);
+      lo = g_lo;
+      hi = g_hi;
+    }
+    dirty_lo_ = ~std::uint32_t(0);
+    dirty_hi_ = 0;
+  }
+  bool pending() const { return dirty_lo_ < dirty_hi_; }
 
   // Replaces all leaves at once in O(N) (the range must hold size() values).
   template <typename Range>
@@ -300,6 +331,7 @@ class partial_sum_tree {
   std::uint32_t offset_[max_levels] = {};  // start of prefix level l in sums_; [levels+1] = end
   std::vector<T> leaves_;                  // ⌈N/B⌉·B values
   std::vector<T> sums_;                    // bucket sums (padded to K), then the prefix levels
+  std::uint32_t dirty_lo_ = ~std::uint32_t(0), dirty_hi_ = 0;  // buckets set_deferred since flush
 };
 
 }  // namespace smc

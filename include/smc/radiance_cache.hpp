@@ -257,8 +257,10 @@ class radiance_cache {
   void count_rejected() { ++rejected_; }
 
   // Staged learning (recorder.hpp). apply_to_leaf adds one record to leaf n's cell without
-  // refining and without counting; records to different leaves may be applied concurrently.
-  // The caller then counts them with count_records() and calls refine_if_due() per leaf.
+  // refining and without counting, and defers the leaf's PDF-tree update to flush_leaf(n)
+  // (one pass for all of its records); records to different leaves may be applied
+  // concurrently. The caller then counts them with count_records() and calls refine_if_due()
+  // per leaf, which flushes first if the caller has not.
   // A record whose leaf has split since its query (kept across a stage boundary), or whose
   // node or cell does not exist, is not applied: apply_to_leaf returns `stale` (counted by
   // count_records). Then finish_stage() rebuilds the snapshot.
@@ -268,7 +270,7 @@ class radiance_cache {
     if (!(n < tree_.node_count()) || !tree_.is_leaf(n)) return apply_result::stale;
     leaf_cache& c = tree_.payload(n);
     if (!(cell < c.cells())) return apply_result::stale;
-    if (!c.record_in_cell(cell, L, g)) return apply_result::rejected;
+    if (!c.record_in_cell(cell, L, g, true)) return apply_result::rejected;
     c.record_residual(r2);
     return apply_result::applied;
   }
@@ -281,8 +283,13 @@ class radiance_cache {
     rejected_ += rejected;
     stale_ += stale;
   }
+  void flush_leaf(index n) {
+    if (n < tree_.node_count() && tree_.is_leaf(n)) tree_.payload(n).flush_pdf();
+  }
   void refine_if_due(index n) {
-    if (n < tree_.node_count() && tree_.is_leaf(n)) maybe_refine(n);
+    if (!(n < tree_.node_count() && tree_.is_leaf(n))) return;
+    tree_.payload(n).flush_pdf();
+    maybe_refine(n);
   }
   // The stage boundary's last step: the snapshot is rebuilt from the leaves (O(nodes)).
   void finish_stage() {

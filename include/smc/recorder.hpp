@@ -171,8 +171,9 @@ stage_summary merge_stage(radiance_cache<Spectrum>& cache,
   struct counts {
     std::uint64_t accepted = 0, rejected = 0, stale = 0;
   };
-  auto apply_range = [&](std::size_t first, std::size_t last, counts& c) {
+  auto apply_range = [&](std::size_t first, std::size_t last, counts& out) {
     if (first >= last) return;
+    counts c;  // on this thread's stack: the workers' slots share cache lines
     for (std::size_t t = first; t < last; ++t) {
       const std::uint32_t n = touched[t];
       std::sort(sorted.begin() + start[n], sorted.begin() + start[n + 1], [](entry a, entry b) {
@@ -195,6 +196,8 @@ stage_summary merge_stage(radiance_cache<Spectrum>& cache,
       c.rejected += res == apply::rejected;
       c.stale += res == apply::stale;
     }
+    for (std::size_t t = first; t < last; ++t) cache.flush_leaf(touched[t]);
+    out = c;
   };
   // Leaves split into contiguous groups of about equal record counts, one per task.
   const std::size_t workers =
