@@ -143,6 +143,9 @@ inline chi2_result chi2_test(const std::vector<double>& observed,
 // and the t-test on them has 199 degrees of freedom.
 struct batch_stat {
   static constexpr int batches = 200;
+  // The |t| a mean must stay under: with 199 degrees of freedom P(|t| ≥ 6) ≈ 1e-8 per test,
+  // under 1e-6 for a file's ~100 tests.
+  static constexpr double z_threshold = 6.0;
   std::vector<double> batch;
   double sum = 0.0;
   int in_batch = 0, per_batch;

@@ -21,9 +21,7 @@ using smc_test::field_kind;
 
 namespace {
 
-// z threshold for a mean whose standard error comes from 200 batch means (t with 199 degrees
-// of freedom): P(|t| ≥ 6) ≈ 1e-8 per test, under 1e-6 for the whole file's ~100 tests.
-constexpr double kBatchZ = 6.0;
+constexpr double kBatchZ = smc_test::batch_stat::z_threshold;
 
 radiance_cache_config test_config(double threshold = 32.0) {
   radiance_cache_config c;

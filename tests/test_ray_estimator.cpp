@@ -20,7 +20,7 @@ using smc_test::field_kind;
 
 namespace {
 
-constexpr double kBatchZ = 6.0;  // t with 199 dof: P(|t| ≥ 6) ≈ 1e-8 per check
+constexpr double kBatchZ = smc_test::batch_stat::z_threshold;
 const glm::dvec3 kWeights(1.0, 2.0, 3.0);
 
 // The radiance arriving at x from ω: a directional field scaled by a linear function of x,

@@ -49,7 +49,7 @@ using namespace smc;
 
 namespace {
 
-constexpr double kBatchZ = 6.0;
+constexpr double kBatchZ = smc_test::batch_stat::z_threshold;
 
 // The RGB test field spread over the spectrum's channels (channel c gets RGB channel c mod 3).
 template <typename S>

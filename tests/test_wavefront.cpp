@@ -27,11 +27,6 @@ smc::radiance_cache_config config(const testbed& scene) {
   return c;
 }
 
-glm::vec3 next3(smc::pcg32& rng) {
-  const float a = rng.next_float(), b = rng.next_float();
-  return {a, b, rng.next_float()};
-}
-
 // Free flight (eq. 7), wavefront: the recipe "In-scatter vertices" of docs/embedding.md.
 template <typename Recorder>
 glm::vec3 free_flight_wavefront(const testbed& scene, const smc::inscatter_estimator<smc::is1_cv2>& est,

@@ -88,6 +88,13 @@ struct path_stats {
   }
 };
 
+// Three uniform numbers in a fixed order (an estimator's u; function arguments would leave
+// the order of the draws unspecified). The wavefront tests draw them the same way.
+inline glm::vec3 next3(smc::pcg32& rng) {
+  const float a = rng.next_float(), b = rng.next_float();
+  return {a, b, rng.next_float()};
+}
+
 template <typename Strategy>
 class integrator {
  public:
@@ -231,11 +238,6 @@ class integrator {
     policy.s_min = settings_.s_min;
     policy.s_max = bounce == 0 ? settings_.s_max : std::min(settings_.s_max, 1.0f);
     return policy;
-  }
-
-  static glm::vec3 next3(smc::pcg32& rng) {
-    const float a = rng.next_float(), b = rng.next_float();
-    return {a, b, rng.next_float()};
   }
 
   const testbed& scene_;

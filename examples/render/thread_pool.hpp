@@ -43,10 +43,8 @@ class thread_pool {
       std::lock_guard<std::mutex> lock(mutex_);
       job_ = &job;
       pending_ = threads_ - 1;
-      pending_seen_.store(pending_, std::memory_order_relaxed);
       error_ = nullptr;
       ++generation_;
-      generation_seen_.store(generation_, std::memory_order_release);
     }
     wake_.notify_all();
     std::exception_ptr mine;
@@ -55,7 +53,7 @@ class thread_pool {
     } catch (...) {
       mine = std::current_exception();
     }
-    spin_until([this] { return pending_seen_.load(std::memory_order_acquire) == 0; });
+    spin_until([this] { return pending_.load(std::memory_order_acquire) == 0; });
     std::unique_lock<std::mutex> lock(mutex_);
     done_.wait(lock, [this] { return pending_ == 0; });  // the workers never outlive the job
     job_ = nullptr;
@@ -77,7 +75,7 @@ class thread_pool {
     unsigned long seen = 0;
     for (;;) {
       const std::function<void(int)>* job;
-      spin_until([&] { return generation_seen_.load(std::memory_order_acquire) != seen; });
+      spin_until([&] { return generation_.load(std::memory_order_acquire) != seen; });
       {
         std::unique_lock<std::mutex> lock(mutex_);
         wake_.wait(lock, [&] { return stop_ || generation_ != seen; });
@@ -94,8 +92,7 @@ class thread_pool {
       {
         std::lock_guard<std::mutex> lock(mutex_);
         if (failed && !error_) error_ = failed;
-        pending_seen_.store(--pending_, std::memory_order_release);
-        if (pending_ == 0) done_.notify_one();
+        if (--pending_ == 0) done_.notify_one();
       }
     }
   }
@@ -112,10 +109,10 @@ class thread_pool {
   std::mutex mutex_;
   std::condition_variable wake_, done_;
   const std::function<void(int)>* job_ = nullptr;
-  unsigned long generation_ = 0;
-  int pending_ = 0;
-  std::atomic<unsigned long> generation_seen_{0};  // copies of generation_ and pending_ for
-  std::atomic<int> pending_seen_{0};               // the spin; the truth is under mutex_
+  // Changed under mutex_ (the condition variables' predicates); atomic so that the spin can
+  // read them without it.
+  std::atomic<unsigned long> generation_{0};
+  std::atomic<int> pending_{0};
   std::exception_ptr error_;
   bool stop_ = false;
 };

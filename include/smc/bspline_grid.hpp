@@ -76,8 +76,10 @@ class bspline_grid {
   // g̃ at st for the given order (order none returns 0).
   template <cv_order Order>
   Spectrum evaluate(const glm::vec2& st) const {
-    if constexpr (Order == cv_order::linear) return evaluate_linear(st);
-    return evaluate_raw<Order>(coeffs_.data(), shape_, coeffs_[0], coeffs_[0], st);
+    if constexpr (Order == cv_order::linear)
+      return evaluate_linear(st);
+    else  // below order 1 the polar values are not read
+      return evaluate_raw<Order>(coeffs_.data(), shape_, traits::zero(), traits::zero(), st);
   }
 
   // Order-1 (bilinear) reconstruction.

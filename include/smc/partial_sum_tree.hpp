@@ -50,6 +50,9 @@ class partial_sum_tree {
   using value_type = T;
   static constexpr std::uint32_t fanout = K;
   static constexpr std::uint32_t bucket_size = B;
+  // The widest span of buckets set_deferred() leaves pending before it flushes (independent
+  // chains: a flush of it takes about as long as a few set() calls).
+  static constexpr std::uint32_t max_deferred_buckets = 8 * K;
 
   // The leaf drawn by sample() and the probability of drawing it (= probability(leaf)).
   struct sample_result {
@@ -93,34 +96,37 @@ class partial_sum_tree {
     assert(i < n_);
     assert(std::isfinite(value) && value >= T(0));
     leaves_[i] = sanitize(value);
-    update_from_bucket(i / B);
+    update_buckets(i / B, i / B + 1);
   }
 
   void add(std::uint32_t i, T delta) { set(i, leaves_[i] + delta); }
 
-  // Sets leaf i and leaves the sums above it to flush() (O(1)): a batch of writes then costs
-  // one pass over the buckets it spans instead of one serial chain per write. Until flush(),
-  // sample(), probability() and total() must not be called (asserted).
+  // Sets leaf i and leaves the sums above it to flush(): a batch of nearby writes then costs
+  // one pass over the buckets it spans instead of one serial chain per write. The pending span
+  // is kept to max_deferred_buckets (a write farther away flushes first), so a flush never
+  // costs O(N) for a few scattered writes. Until flush(), sample(), probability() and total()
+  // must not be called (asserted).
   void set_deferred(std::uint32_t i, T value) {
     assert(i < n_);
     assert(std::isfinite(value) && value >= T(0));
     leaves_[i] = sanitize(value);
     const std::uint32_t b = i / B;
-    dirty_lo_ = b < dirty_lo_ ? b : dirty_lo_;
-    dirty_hi_ = b + 1 > dirty_hi_ ? b + 1 : dirty_hi_;
+    const std::uint32_t lo = b < dirty_lo_ ? b : dirty_lo_,
+                        hi = b + 1 > dirty_hi_ ? b + 1 : dirty_hi_;
+    if (pending() && hi - lo > max_deferred_buckets) {
+      flush();
+      dirty_lo_ = b;
+      dirty_hi_ = b + 1;
+    } else {
+      dirty_lo_ = lo;
+      dirty_hi_ = hi;
+    }
   }
   // Recomputes the sums above the leaves set since the last flush: the same arithmetic as
   // set(), so the tree is bit for bit what the writes one by one would have made.
   void flush() {
-    std::uint32_t lo = dirty_lo_, hi = dirty_hi_;
-    if (lo >= hi) return;
-    for (std::uint32_t b = lo; b < hi; ++b) sums_[b] = bucket_sum(b);
-    for (std::uint32_t l = 1; l <= levels_; ++l) {
-      const std::uint32_t g_lo = lo / K, g_hi = (hi - 1) / K + 1;
-      for (std::uint32_t g = g_lo; g < g_hi; ++g) rebuild_group(l, g, g == g_lo ? lo % K : 0);
-      lo = g_lo;
-      hi = g_hi;
-    }
+    if (!pending()) return;
+    update_buckets(dirty_lo_, dirty_hi_);
     dirty_lo_ = ~std::uint32_t(0);
     dirty_hi_ = 0;
   }
@@ -312,12 +318,15 @@ class partial_sum_tree {
     for (; k < valid; ++k) prefix[k] = run = add_up(run, totals[(std::size_t(g) * K + k) * stride]);
     for (; k < K; ++k) prefix[k] = run;
   }
-  void update_from_bucket(std::uint32_t b) {
-    sums_[b] = bucket_sum(b);
-    std::uint32_t child = b;
+  // Recomputes the sums above buckets [lo, hi): their bucket sums, then on each level the
+  // groups holding them, from the first changed member on.
+  void update_buckets(std::uint32_t lo, std::uint32_t hi) {
+    for (std::uint32_t b = lo; b < hi; ++b) sums_[b] = bucket_sum(b);
     for (std::uint32_t l = 1; l <= levels_; ++l) {
-      rebuild_group(l, child / K, child % K);
-      child /= K;
+      const std::uint32_t g_lo = lo / K, g_hi = (hi - 1) / K + 1;
+      for (std::uint32_t g = g_lo; g < g_hi; ++g) rebuild_group(l, g, g == g_lo ? lo % K : 0);
+      lo = g_lo;
+      hi = g_hi;
     }
   }
   static std::uint32_t last_positive_member(const T* prefix) {

@@ -4,10 +4,10 @@
 // each continuation weighted W/s). Any s > 0 that does not depend on the traced radiance keeps
 // the estimate unbiased; the policies differ only in cost and variance.
 //
-//   residual_roulette      s = W: survival α(1 - T) on a homogeneous segment, continuation
-//                          weight 1 (the default; blind to what the cache knows).
-//   residual_splitting     s = k·W: k > 1 splits (smc-render uses k = 5 on the camera
-//                          segment, whose stratified forced points then share one camera ray
+//   residual_splitting     s = k·W. k = 1 (residual_roulette, the default): survival
+//                          α(1 - T) on a homogeneous segment, continuation weight 1, blind
+//                          to what the cache knows; k > 1 splits (smc-render uses k = 5 on the
+//                          camera segment, whose stratified forced points then share one camera ray
 //                          and one control variate: docs/results.md, "Equal time").
 //   fixed_splitting        s fixed.
 //   efficiency_splitting   EARS-style (Rath et al. 2022): the s that minimises the pixel
@@ -29,13 +29,6 @@
 
 namespace smc {
 
-struct residual_roulette {
-  template <typename Segment>
-  float operator()(const Segment& seg) const {
-    return seg.weight;
-  }
-};
-
 struct residual_splitting {
   float k = 1.0f;
   template <typename Segment>
@@ -43,6 +36,8 @@ struct residual_splitting {
     return k * seg.weight;
   }
 };
+// k = 1: roulette on the residual, s = W.
+using residual_roulette = residual_splitting;
 
 struct fixed_splitting {
   float s = 1.0f;
@@ -53,17 +48,18 @@ struct fixed_splitting {
 };
 
 struct efficiency_splitting {
-  float throughput = 1.0f;        // β: this segment's estimate's factor in the pixel
-  float pixel_variance = 1.0f;    // V: variance of one pixel sample (> 0)
-  float pixel_cost = 1.0f;        // C: cost of one pixel sample
+  float throughput = 1.0f;         // β: this segment's estimate's factor in the pixel
+  float pixel_variance = 1.0f;     // V: variance of one pixel sample (> 0)
+  float pixel_cost = 1.0f;         // C: cost of one pixel sample
   float continuation_cost = 1.0f;  // C_c: cost of one continuation with everything below it
   float s_min = 0.05f, s_max = 4.0f;
-  std::uint32_t min_count = 64;   // residuals a leaf must have seen before M2 is trusted
+  std::uint32_t min_count = 64;  // residuals a leaf must have seen before M2 is trusted
 
   // s* for a segment of weight W whose leaves predict the residual moment M2.
   float factor(float W, float m2) const {
     if (!(pixel_variance > 0.0f) || !(continuation_cost > 0.0f) || !(m2 >= 0.0f)) return W;
-    const float s = throughput * W * std::sqrt(m2 * pixel_cost / (pixel_variance * continuation_cost));
+    const float s =
+        throughput * W * std::sqrt(m2 * pixel_cost / (pixel_variance * continuation_cost));
     if (!(s == s)) return W;
     return s < s_min ? s_min : (s > s_max ? s_max : s);
   }
