@@ -43,8 +43,8 @@ radiance_cache<glm::vec3> trained_cache(std::uint32_t depth) {
   const float size = 2.0f / float(1u << depth) * 2.0f;  // 2 × 2 × 2 leaves of depth d
   while (true) {
     for (int i = 0; i < 100000; ++i) {
-      const auto s =
-          est.begin(region_point(rng, size), {0, 0, 1}, iso, {rng.next_float(), rng.next_float(), rng.next_float()});
+      const auto s = est.begin(region_point(rng, size), {0, 0, 1}, iso,
+                               {rng.next_float(), rng.next_float(), rng.next_float()});
       est.finish(s, field(s.direction()), rec);
     }
     const auto leaf = cache.leaf_at(glm::vec3(-1.0f) + 0.5f * size);
@@ -130,7 +130,8 @@ void BM_ray_segment_staged(benchmark::State& state) {
   rec[0].begin_path(0);
   for (auto _ : state) {
     const std::size_t j = i++ & 4095;
-    const auto seg = est.begin(origins[j], dirs[j], 0.0f, size, 3.0f, 0.8f, fixed_splitting{1.0f}, u2[j]);
+    const auto seg =
+        est.begin(origins[j], dirs[j], 0.0f, size, 3.0f, 0.8f, fixed_splitting{1.0f}, u2[j]);
     glm::vec3 v = seg.base(glm::vec3(0.5f));
     const auto c = est.scatter(seg, 0, phase, us[j]);
     v += est.finish(c, field(c.direction()), rec[0]);

@@ -81,10 +81,10 @@ int main(int argc, char** argv) {
   for (int i = 1; i < argc; i += 2) {
     // A flag without a value (--help, or a value missing) prints the usage rather than running.
     const char* value = i + 1 < argc ? argv[i + 1] : nullptr;
-    const bool known = value && (!std::strcmp(argv[i], "--runs") ||
-                                 !std::strcmp(argv[i], "--max-n") ||
-                                 !std::strcmp(argv[i], "--threshold") ||
-                                 !std::strcmp(argv[i], "--noise") || !std::strcmp(argv[i], "--csv"));
+    const bool known =
+        value && (!std::strcmp(argv[i], "--runs") || !std::strcmp(argv[i], "--max-n") ||
+                  !std::strcmp(argv[i], "--threshold") || !std::strcmp(argv[i], "--noise") ||
+                  !std::strcmp(argv[i], "--csv"));
     if (!known) {
       std::fprintf(stderr,
                    "usage: %s [--runs R] [--max-n N] [--threshold T] [--noise A] [--csv file]\n",

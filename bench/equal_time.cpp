@@ -66,25 +66,23 @@ configuration parse(const std::string& text, const render::render_options& base)
     else if (k == "split") {
       o.integrator.camera_split = std::stof(v);
       if (!(o.integrator.camera_split > 0.0f)) throw std::invalid_argument("split must be > 0");
-    }
-    else if (k == "splitting") {
+    } else if (k == "splitting") {
       if (v != "efficiency" && v != "roulette")
         throw std::invalid_argument("splitting must be roulette or efficiency: " + v);
-      o.integrator.splitting = v == "efficiency" ? render::splitting_kind::efficiency
-                                                 : render::splitting_kind::roulette;
-    }
-    else if (k == "s-max") {
+      o.integrator.splitting =
+          v == "efficiency" ? render::splitting_kind::efficiency : render::splitting_kind::roulette;
+    } else if (k == "s-max") {
       o.integrator.s_max = std::stof(v);
       if (!(o.integrator.s_max > 0.0f)) throw std::invalid_argument("s-max must be > 0");
-    }
-    else if (k == "threshold")
+    } else if (k == "threshold")
       o.cache.threshold = std::stod(v);
     else if (k == "max-depth")
       o.cache.max_depth = std::uint32_t(std::stoul(v));
     else if (k == "dir-depth")
       o.cache.max_directional_depth = std::uint32_t(std::stoul(v));
     else if (k == "learning")
-      o.learning = v == "immediate" ? render::learning_mode::immediate : render::learning_mode::staged;
+      o.learning =
+          v == "immediate" ? render::learning_mode::immediate : render::learning_mode::staged;
     else if (k == "stage-spp")
       o.stage_spp = std::stoi(v);
     else
@@ -121,7 +119,8 @@ int main(int argc, char** argv) {
   app.add_option("--width", width, "image width and height")->check(CLI::Range(4, 4096));
   app.add_option("--seed", seed);
   app.add_option("--csv", csv_path, "one row per run");
-  app.add_option("--png", png, "the last run of each configuration side by side, its error x 25 below, 4x");
+  app.add_option("--png", png,
+                 "the last run of each configuration side by side, its error x 25 below, 4x");
   CLI11_PARSE(app, argc, argv);
 
   try {
@@ -174,19 +173,19 @@ int main(int argc, char** argv) {
     const double spp0 = t[0].spp / t[0].runs;
     for (std::size_t i = 0; i < list.size(); ++i) {
       const double n = t[i].runs, mse = t[i].mse / n;
-      std::printf("%-22s %10.3e %9.0f %11.3g %12.2f %11.2fx %9.2fx %9.2fx\n",
-                  list[i].name.c_str(), std::sqrt(mse), t[i].spp / n, t[i].paths_per_s / n,
-                  t[i].vertices_per_path / n, mse0 / mse, pps0 / (t[i].paths_per_s / n),
-                  (mse0 * spp0) / (mse * t[i].spp / n));
+      std::printf("%-22s %10.3e %9.0f %11.3g %12.2f %11.2fx %9.2fx %9.2fx\n", list[i].name.c_str(),
+                  std::sqrt(mse), t[i].spp / n, t[i].paths_per_s / n, t[i].vertices_per_path / n,
+                  mse0 / mse, pps0 / (t[i].paths_per_s / n), (mse0 * spp0) / (mse * t[i].spp / n));
     }
-    std::printf("(MSE ratio: the baseline's MSE over this one's at equal time; cost: time per "
-                "camera path relative to the baseline; fewer spp: the baseline's variance per "
-                "sample over this one's, i.e. how many fewer samples reach equal error)\n");
+    std::printf(
+        "(MSE ratio: the baseline's MSE over this one's at equal time; cost: time per "
+        "camera path relative to the baseline; fewer spp: the baseline's variance per "
+        "sample over this one's, i.e. how many fewer samples reach equal error)\n");
     if (!png.empty()) {  // top: the renders; bottom: |render - reference| x 25
       std::vector<render::image> errors;
       for (const auto& img : last) errors.push_back(render::error_image(img, ref.mean, 25.0f));
-      const render::image rows = render::stacked(
-          {render::side_by_side(last, 2), render::side_by_side(errors, 2)}, 2);
+      const render::image rows =
+          render::stacked({render::side_by_side(last, 2), render::side_by_side(errors, 2)}, 2);
       render::write_png(render::enlarge(rows, 4), png);
     }
   } catch (const std::exception& e) {

@@ -10,9 +10,9 @@
 //   F̂ = G + w_c(ω_c)·(f(ω_c) - g(ω_c))/p_c(ω_c) + w_l(ω_l)·(f(ω_l) - g(ω_l))/p_l(ω_l),
 // unbiased whenever w_c + w_l = 1 where p_l > 0 and w_c = 1 elsewhere. Compared here:
 //   cache    w_c = 1, w_l = 0 (the lights found by cache sampling alone);
-//   nee      w_l = 1 inside the lights' cones, w_c = 1 outside (NEE for lights, cache for the rest);
-//   balance  w = p/(p_c + p_l) (Veach's balance heuristic);
-//   power    w = p²/(p_c² + p_l²) (the power heuristic, β = 2);
+//   nee      w_l = 1 inside the lights' cones, w_c = 1 outside (NEE for lights, cache for the
+//   rest); balance  w = p/(p_c + p_l) (Veach's balance heuristic); power    w = p²/(p_c² + p_l²)
+//   (the power heuristic, β = 2);
 // and plain Monte Carlo (phase sampling, no cache) as the unbiased reference.
 // Every technique's mean must agree with plain MC (z-test), and MIS must have a lower variance
 // than either technique alone. The cache learns from its own samples' L, the full radiance
@@ -149,7 +149,8 @@ int main() {
   };
   for (int i = 0; i < warmup; ++i) {
     const glm::vec3 x = vertex();
-    const auto s = est.begin(x, {0, 0, 1}, phase, {rng.next_float(), rng.next_float(), rng.next_float()});
+    const auto s =
+        est.begin(x, {0, 0, 1}, phase, {rng.next_float(), rng.next_float(), rng.next_float()});
     est.finish(s, sc.radiance(x, s.direction()), rec);
   }
   const char* names[] = {"plain MC", "cache", "nee", "balance", "power"};
@@ -159,7 +160,8 @@ int main() {
     // plain MC: phase sampling alone
     {
       const auto ps = phase.sample({0, 0, 1}, {rng.next_float(), rng.next_float()});
-      t[0].add(channel_sum(sc.radiance(x, ps.direction) * (phase.eval({0, 0, 1}, ps.direction) / ps.pdf)));
+      t[0].add(channel_sum(sc.radiance(x, ps.direction) *
+                           (phase.eval({0, 0, 1}, ps.direction) / ps.pdf)));
     }
     // one lookup; a cache sample ω_c and a light sample ω_l
     const auto view = est.view(x, {0, 0, 1}, phase);
@@ -168,9 +170,10 @@ int main() {
     const glm::vec3 wl = sc.sample_light(x, rng.next_float(), rng.next_float(), rng.next_float());
     const glm::vec3 Ll = sc.radiance(x, wl);
     const float pc_c = s.pdf, pl_c = sc.light_pdf(x, s.direction());  // densities at ω_c
-    const float pc_l = view.pdf(wl), pl_l = sc.light_pdf(x, wl);       // and at ω_l
+    const float pc_l = view.pdf(wl), pl_l = sc.light_pdf(x, wl);      // and at ω_l
     // the residuals (f - g)/p of each sample under its own technique
-    const glm::vec3 rc = (Lc * view.phase(s.direction()) - view.control(s.direction()) * smc::inv_four_pi) / pc_c;
+    const glm::vec3 rc =
+        (Lc * view.phase(s.direction()) - view.control(s.direction()) * smc::inv_four_pi) / pc_c;
     // (a light direction that rounding made miss its light has density 0: no contribution)
     const glm::vec3 rl = pl_l > 0.0f
                              ? (Ll * view.phase(wl) - view.control(wl) * smc::inv_four_pi) / pl_l
@@ -197,9 +200,10 @@ int main() {
   }
   const double single = std::min(t[1].variance(), t[2].variance());
   const bool lower = t[3].variance() < single && t[4].variance() < single;
-  std::printf("MIS variance below both single techniques: %s (balance %.3f, power %.3f of the "
-              "better single one)\n",
-              lower ? "yes" : "no", t[3].variance() / single, t[4].variance() / single);
+  std::printf(
+      "MIS variance below both single techniques: %s (balance %.3f, power %.3f of the "
+      "better single one)\n",
+      lower ? "yes" : "no", t[3].variance() / single, t[4].variance() / single);
   std::printf("%s\n", ok && lower ? "PASS" : "FAIL");
   return ok && lower ? 0 : 1;
 }

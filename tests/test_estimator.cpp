@@ -115,9 +115,9 @@ TEMPLATE_TEST_CASE("ray-marching step estimates are unbiased for the discretised
         batch_stat stat(n);
         std::uint64_t transmitted = 0;
         for (int i = 0; i < n; ++i) {
-          const auto s = est.begin(random_point(rng), dir, k_t, k_s, phase,
-                                   {rng.next_float(), rng.next_float(), rng.next_float(),
-                                    rng.next_float()});
+          const auto s =
+              est.begin(random_point(rng), dir, k_t, k_s, phase,
+                        {rng.next_float(), rng.next_float(), rng.next_float(), rng.next_float()});
           transmitted += !s.scattered;
           const glm::vec3 L = smc_test::field(f, s.direction()) * (2.0f * rng.next_float());
           stat.add(glm::dot(glm::dvec3(est.finish(s, L, rec)) - exact, kChannelWeights));
@@ -148,10 +148,10 @@ TEST_CASE("negative deeper estimates are used as they are, and stay unbiased", "
   batch_stat stat(n);
   std::uint64_t negative = 0;
   for (int i = 0; i < n; ++i) {
-    const auto outer =
-        est.begin(random_point(rng), {0, 0, 1}, iso, {rng.next_float(), rng.next_float(), rng.next_float()});
-    const auto inner =
-        est.begin(random_point(rng), -outer.direction(), iso, {rng.next_float(), rng.next_float(), rng.next_float()});
+    const auto outer = est.begin(random_point(rng), {0, 0, 1}, iso,
+                                 {rng.next_float(), rng.next_float(), rng.next_float()});
+    const auto inner = est.begin(random_point(rng), -outer.direction(), iso,
+                                 {rng.next_float(), rng.next_float(), rng.next_float()});
     const float noise = 1.0f + 4.0f * (rng.next_float() - 0.5f);  // in [-1, 3), mean 1
     const glm::vec3 deeper = est.finish(inner, smc_test::field(f, inner.direction()) * noise, rec);
     negative += deeper.x < 0.0f;
@@ -197,8 +197,8 @@ TEST_CASE("non-finite L is not recorded, is counted, and finish() stays finite",
   pcg32 rng(6000, 14);
   const isotropic_phase iso;
   for (int i = 0; i < 20000; ++i) {  // learn something first
-    const auto s =
-        est.begin(random_point(rng), {0, 0, 1}, iso, {rng.next_float(), rng.next_float(), rng.next_float()});
+    const auto s = est.begin(random_point(rng), {0, 0, 1}, iso,
+                             {rng.next_float(), rng.next_float(), rng.next_float()});
     est.finish(s, smc_test::field(field_kind::lobe, s.direction()), rec);
   }
   const auto before = cache.stats();
@@ -239,19 +239,19 @@ TEST_CASE("begin() allocates nothing", "[estimator]") {
   pcg32 rng(7000, 15);
   const henyey_greenstein hg(0.3f);
   for (int i = 0; i < 50000; ++i) {
-    const auto s =
-        est.begin(random_point(rng), {0, 0, 1}, hg, {rng.next_float(), rng.next_float(), rng.next_float()});
+    const auto s = est.begin(random_point(rng), {0, 0, 1}, hg,
+                             {rng.next_float(), rng.next_float(), rng.next_float()});
     est.finish(s, smc_test::field(field_kind::smooth, s.direction()), rec);
   }
   REQUIRE(cache.stats().splits > 0);
   const std::uint64_t before = g_allocations.load();
   float sink = 0.0f;
   for (int i = 0; i < 10000; ++i) {
-    const auto s =
-        est.begin(random_point(rng), {0, 0, 1}, hg, {rng.next_float(), rng.next_float(), rng.next_float()});
-    const auto t = step.begin(random_point(rng), {0, 1, 0}, 0.5f, 0.4f, hg,
-                              {rng.next_float(), rng.next_float(), rng.next_float(),
-                               rng.next_float()});
+    const auto s = est.begin(random_point(rng), {0, 0, 1}, hg,
+                             {rng.next_float(), rng.next_float(), rng.next_float()});
+    const auto t =
+        step.begin(random_point(rng), {0, 1, 0}, 0.5f, 0.4f, hg,
+                   {rng.next_float(), rng.next_float(), rng.next_float(), rng.next_float()});
     sink += s.pdf + t.pdf;
   }
   CHECK(g_allocations.load() == before);
@@ -313,8 +313,8 @@ TEST_CASE("a vertex view's pdf(w) is the density its sample() draws with (chi2)"
   double total = 0.0;
   for (std::uint32_t b = 0; b < bins.cells(); ++b) {
     for (int k = 0; k < 16; ++k) {
-      const glm::vec2 st = sample_cell_st(b, bins, {(float(k % 4) + 0.5f) / 4.0f,
-                                                    (float(k / 4) + 0.5f) / 4.0f});
+      const glm::vec2 st =
+          sample_cell_st(b, bins, {(float(k % 4) + 0.5f) / 4.0f, (float(k / 4) + 0.5f) / 4.0f});
       expected[b] += double(view.pdf(st_to_direction(st))) * bins.cell_solid_angle() / 16.0;
     }
     total += expected[b];

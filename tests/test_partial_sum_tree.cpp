@@ -150,7 +150,8 @@ TEST_CASE("samples follow probability() at 2^15 leaves with q spread over 12 dec
   const std::uint32_t n = 1u << 15;
   tree_f4 tree(n);
   pcg32 rng(21, 5);
-  for (std::uint32_t i = 0; i < n; ++i) tree.set(i, float(std::pow(10.0, -12.0 * rng.next_double())));
+  for (std::uint32_t i = 0; i < n; ++i)
+    tree.set(i, float(std::pow(10.0, -12.0 * rng.next_double())));
   const int samples = 4000000;
   std::vector<double> observed(n, 0.0), expected(n);
   for (int s = 0; s < samples; ++s) {

@@ -287,7 +287,8 @@ TEST_CASE("the snapshot agrees with the octree and the leaves", "[radiance_cache
   for (std::uint32_t n = 0; n < cache.tree().node_count(); ++n) {
     if (cache.tree().is_leaf(n)) continue;
     glm::dvec3 sum(0.0);
-    for (std::uint32_t c = 0; c < 8; ++c) sum += glm::dvec3(snap.mean(cache.tree().at(n).first_child + c));
+    for (std::uint32_t c = 0; c < 8; ++c)
+      sum += glm::dvec3(snap.mean(cache.tree().at(n).first_child + c));
     CHECK(glm::length(glm::dvec3(snap.mean(n)) - sum / 8.0) <= 1e-6 * (1.0 + glm::length(sum)));
   }
   // immediate records keep it current: a refreshed snapshot equals a rebuilt one
@@ -311,8 +312,9 @@ TEST_CASE("the snapshot's grid agrees with the octree for bounds that are not dy
   radiance_cache<glm::vec3> cache(c);
   pcg32 rng(72, 1);
   auto point = [&] {
-    return c.bounds.lower + glm::vec3(rng.next_float(), rng.next_float() * rng.next_float(),
-                                      rng.next_float()) * c.bounds.extent();
+    return c.bounds.lower +
+           glm::vec3(rng.next_float(), rng.next_float() * rng.next_float(), rng.next_float()) *
+               c.bounds.extent();
   };
   for (int i = 0; i < 60000; ++i) {
     const glm::vec3 w = uniform_sphere(rng);

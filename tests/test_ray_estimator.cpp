@@ -2,8 +2,8 @@
 // media (homogeneous, pieces of different σ_t and albedo), both kinds of G', every strategy,
 // cache bounds smaller and larger than the medium, roulette and splitting; its continuations
 // and their stratified positions; and the residual moments the splitting policies read.
-#include "smc/ray_estimator.hpp"
 #include "smc/random.hpp"
+#include "smc/ray_estimator.hpp"
 
 #include "fields.hpp"
 #include "statistics.hpp"
@@ -78,13 +78,14 @@ batch_stat run(const medium& m, const aabb& cache_bounds, const ray_cv_config& r
   for (int i = 0; i < n; ++i) {
     // rays from a random point of a face of [-1.2, 1.2]^3 into the box
     const glm::vec3 o(-1.2f, 2.4f * rng.next_float() - 1.2f, 2.4f * rng.next_float() - 1.2f);
-    const glm::vec3 d = glm::normalize(glm::vec3(1.0f, 0.6f * rng.next_float() - 0.3f,
-                                                 0.6f * rng.next_float() - 0.3f));
+    const glm::vec3 d = glm::normalize(
+        glm::vec3(1.0f, 0.6f * rng.next_float() - 0.3f, 0.6f * rng.next_float() - 0.3f));
     const auto seg = est.begin(o, d, m.t0, m.pieces.data(), std::uint32_t(m.pieces.size()), policy,
                                {rng.next_float(), rng.next_float()});
     glm::dvec3 v(seg.base(glm::vec3(behind)));
     for (std::uint32_t j = 0; j < seg.continuations; ++j) {
-      const auto c = est.scatter(seg, j, iso, {rng.next_float(), rng.next_float(), rng.next_float()});
+      const auto c =
+          est.scatter(seg, j, iso, {rng.next_float(), rng.next_float(), rng.next_float()});
       // the traced radiance: the field at x_j scaled, with unit-mean noise (a deeper estimate)
       const glm::vec3 L = smc_test::field(f, c.direction()) * float(spatial(c.position())) *
                           (0.5f + rng.next_float());
@@ -100,11 +101,11 @@ medium pieces() {  // voxel-run-like: thin and thick, albedos 0.3 … 1, an empt
   return {0.0f, {{0.3f, 0.5f, 1.0f}, {0.9f, 4.0f, 0.6f}, {1.1f, 0.0f, 0.9f}, {2.4f, 1.5f, 0.3f}}};
 }
 
-#define CHECK_UNBIASED(stat)                                                             \
-  do {                                                                                   \
-    const auto& s_ = (stat);                                                             \
-    INFO("bias " << s_.mean() << " se " << s_.standard_error());                        \
-    CHECK(std::abs(s_.mean()) <= kBatchZ * s_.standard_error());                         \
+#define CHECK_UNBIASED(stat)                                     \
+  do {                                                           \
+    const auto& s_ = (stat);                                     \
+    INFO("bias " << s_.mean() << " se " << s_.standard_error()); \
+    CHECK(std::abs(s_.mean()) <= kBatchZ * s_.standard_error()); \
   } while (false)
 
 }  // namespace
@@ -121,7 +122,8 @@ TEMPLATE_TEST_CASE("ray estimates are unbiased for homogeneous and piecewise med
     coarse.level = 1;
     for (const ray_cv_config& rc : {knots, octree, coarse}) {
       INFO(TestType::name() << " pieces " << m.pieces.size() << " control "
-                            << (rc.control == ray_cv_config::control_kind::knots ? "knots" : "octree")
+                            << (rc.control == ray_cv_config::control_kind::knots ? "knots"
+                                                                                 : "octree")
                             << " level " << rc.level);
       CHECK_UNBIASED((run<TestType>(m, box, rc, residual_roulette{}, 40000, seed++)));
     }
@@ -179,7 +181,8 @@ TEST_CASE("a broken control variate integral is detected (the test can fail)", "
     seg.control = seg.control * 1.03f;
     glm::dvec3 v(seg.base(glm::vec3(0.3f, 0.5f, 0.7f)));
     for (std::uint32_t j = 0; j < seg.continuations; ++j) {
-      const auto c = est.scatter(seg, j, iso, {rng.next_float(), rng.next_float(), rng.next_float()});
+      const auto c =
+          est.scatter(seg, j, iso, {rng.next_float(), rng.next_float(), rng.next_float()});
       const glm::vec3 L = smc_test::field(field_kind::smooth, c.direction()) *
                           float(spatial(c.position())) * (0.5f + rng.next_float());
       v += glm::dvec3(est.finish(c, L, rec));
@@ -189,7 +192,8 @@ TEST_CASE("a broken control variate integral is detected (the test can fail)", "
   CHECK(std::abs(stat.mean()) > kBatchZ * stat.standard_error());
 }
 
-TEST_CASE("continuations: stratified positions, fresh directions, one snapshot", "[ray_estimator]") {
+TEST_CASE("continuations: stratified positions, fresh directions, one snapshot",
+          "[ray_estimator]") {
   const aabb box{glm::vec3(-1.0f), glm::vec3(1.0f)};
   radiance_cache<glm::vec3> cache(config(box));
   const ray_estimator<is1_cv2> est(cache);
@@ -254,7 +258,8 @@ TEST_CASE("the residual moment falls as the cache learns, and so does the effici
       m2 += double(seg.predicted_m2) / n;
       s += double(policy.factor(seg.weight, seg.predicted_m2)) / n;
       for (std::uint32_t j = 0; j < seg.continuations; ++j) {
-        const auto c = est.scatter(seg, j, iso, {rng.next_float(), rng.next_float(), rng.next_float()});
+        const auto c =
+            est.scatter(seg, j, iso, {rng.next_float(), rng.next_float(), rng.next_float()});
         est.finish(c, smc_test::field(field_kind::smooth, c.direction()), rec);
       }
     }
@@ -263,8 +268,8 @@ TEST_CASE("the residual moment falls as the cache learns, and so does the effici
   const auto early = mean_s(3000);
   for (int k = 0; k < 10; ++k) mean_s(3000);
   const auto late = mean_s(3000);
-  INFO("early: M2 " << early.first << " s " << early.second << "; late: M2 " << late.first
-                    << " s " << late.second);
+  INFO("early: M2 " << early.first << " s " << early.second << "; late: M2 " << late.first << " s "
+                    << late.second);
   CHECK(late.first < 0.5 * early.first);
   CHECK(late.second < early.second);
   // a young segment keeps s = W whatever it predicts

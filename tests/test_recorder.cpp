@@ -43,7 +43,8 @@ radiance_cache<glm::vec3> learn(unsigned threads, unsigned merge_threads, int st
           const glm::vec3 x =
               glm::vec3(rng.next_float(), rng.next_float(), rng.next_float()) * 2.0f - 1.0f;
           for (int depth = 0; depth < 2; ++depth) {  // two records per path
-            const auto s = est.begin(x, {0, 0, 1}, iso, {rng.next_float(), rng.next_float(), rng.next_float()});
+            const auto s = est.begin(x, {0, 0, 1}, iso,
+                                     {rng.next_float(), rng.next_float(), rng.next_float()});
             est.finish(s, smc_test::field(smc_test::field_kind::lobe, s.direction()), buffers[t]);
           }
         }
@@ -77,7 +78,8 @@ TEST_CASE("a stage's queries see one immutable cache (threads)", "[recorder]") {
       pcg32 rng(i, 9);
       const glm::vec3 x =
           glm::vec3(rng.next_float(), rng.next_float(), rng.next_float()) * 2.0f - 1.0f;
-      out[i] = est.begin(x, {0, 0, 1}, iso, {rng.next_float(), rng.next_float(), rng.next_float()}).pdf;
+      out[i] =
+          est.begin(x, {0, 0, 1}, iso, {rng.next_float(), rng.next_float(), rng.next_float()}).pdf;
     }
   };
   std::thread t1(query, std::ref(a)), t2(query, std::ref(b));
@@ -125,8 +127,10 @@ TEST_CASE("a record kept across a merge in which its leaf split is stale, counte
   // a stage that makes the root split
   for (int i = 0; i < 200; ++i) {
     current[0].begin_path(std::uint64_t(i) + 1);
-    const glm::vec3 x = glm::vec3(rng.next_float(), rng.next_float(), rng.next_float()) * 2.0f - 1.0f;
-    const auto s = est.begin(x, {0, 0, 1}, iso, {rng.next_float(), rng.next_float(), rng.next_float()});
+    const glm::vec3 x =
+        glm::vec3(rng.next_float(), rng.next_float(), rng.next_float()) * 2.0f - 1.0f;
+    const auto s =
+        est.begin(x, {0, 0, 1}, iso, {rng.next_float(), rng.next_float(), rng.next_float()});
     est.finish(s, smc_test::field(smc_test::field_kind::smooth, s.direction()), current[0]);
   }
   merge_stage(cache, current);

@@ -228,16 +228,18 @@ TEST_CASE("a version 1 file (no directional depth, no residual moments) still lo
   const std::string v2 = saved(cache);
   auto get_u32 = [&](std::size_t at) {
     std::uint32_t v = 0;
-    for (int i = 0; i < 4; ++i) v |= std::uint32_t(static_cast<unsigned char>(v2[at + std::size_t(i)])) << (8 * i);
+    for (int i = 0; i < 4; ++i)
+      v |= std::uint32_t(static_cast<unsigned char>(v2[at + std::size_t(i)])) << (8 * i);
     return v;
   };
   const std::size_t dir_depth = 8 + 12 + 24 + 8 + 4;
   const std::size_t nodes = cache.tree().nodes().size();
-  std::string v1 = v2.substr(0, dir_depth) + v2.substr(dir_depth + 4, kNodes + 16 * nodes - dir_depth - 4);
+  std::string v1 =
+      v2.substr(0, dir_depth) + v2.substr(dir_depth + 4, kNodes + 16 * nodes - dir_depth - 4);
   std::size_t at = kNodes + 16 * nodes;
   for (std::size_t leaf = 0; leaf < cache.tree().payloads().size(); ++leaf) {
     const std::uint64_t cells = std::uint64_t(get_u32(at)) * get_u32(at + 4);
-    v1 += v2.substr(at, 9);                                     // W, H, uniform
+    v1 += v2.substr(at, 9);                                      // W, H, uniform
     v1 += v2.substr(at + kLeafHeader, std::size_t(cells) * 20);  // cells: c (3), q, C
     at += kLeafHeader + std::size_t(cells) * 20;
   }

@@ -1,8 +1,8 @@
 // Spectrum types: float, double, glm::dvec3, glm::vec4 and a user type that only provides what
 // spectrum.hpp documents (+, -, * scalar and the traits) instantiate every estimator and stay
 // unbiased while the cache learns.
-#include "smc/ray_estimator.hpp"
 #include "smc/random.hpp"
+#include "smc/ray_estimator.hpp"
 #include "smc/serialize.hpp"
 
 #include "fields.hpp"
@@ -82,13 +82,15 @@ void check_inscatter_unbiased() {
   const int n = 60000;
   smc_test::batch_stat stat(n);
   for (int i = 0; i < n; ++i) {
-    const glm::vec3 x = glm::vec3(rng.next_float(), rng.next_float(), rng.next_float()) * 2.0f - 1.0f;
+    const glm::vec3 x =
+        glm::vec3(rng.next_float(), rng.next_float(), rng.next_float()) * 2.0f - 1.0f;
     const auto s = est.begin(x, wo, hg, {rng.next_float(), rng.next_float(), rng.next_float()});
-    const glm::vec3 L = smc_test::field(smc_test::field_kind::smooth, s.direction()) *
-                        (0.5f + rng.next_float());
+    const glm::vec3 L =
+        smc_test::field(smc_test::field_kind::smooth, s.direction()) * (0.5f + rng.next_float());
     stat.add(weighted(est.finish(s, to_spectrum<S>(L), rec), exact));
   }
-  INFO("channels " << channels_of<S> << ": bias " << stat.mean() << " se " << stat.standard_error());
+  INFO("channels " << channels_of<S> << ": bias " << stat.mean() << " se "
+                   << stat.standard_error());
   CHECK(std::abs(stat.mean()) <= kBatchZ * stat.standard_error());
   CHECK(cache.stats().splits > 0);
 }
@@ -106,14 +108,16 @@ void check_instantiates() {
   pcg32 rng(901, 3);
   for (int i = 0; i < 2000; ++i) {
     staged[0].begin_path(std::uint64_t(i));
-    const auto t = step.begin({0.1f, 0.2f, 0.3f}, {0, 1, 0}, 0.6f, 0.3f, iso,
-                              {rng.next_float(), rng.next_float(), rng.next_float(), rng.next_float()});
+    const auto t =
+        step.begin({0.1f, 0.2f, 0.3f}, {0, 1, 0}, 0.6f, 0.3f, iso,
+                   {rng.next_float(), rng.next_float(), rng.next_float(), rng.next_float()});
     const S a = step.finish(t, to_spectrum<S>(glm::vec3(1.0f)), staged[0]);
     const auto seg = ray.begin({-1, 0, 0}, {1, 0, 0}, 0.0f, 2.0f, 1.0f, 0.8f, residual_roulette{},
                                {rng.next_float(), rng.next_float()});
     S b = seg.base(to_spectrum<S>(glm::vec3(0.5f)));
     for (std::uint32_t j = 0; j < seg.continuations; ++j) {
-      const auto c = ray.scatter(seg, j, iso, {rng.next_float(), rng.next_float(), rng.next_float()});
+      const auto c =
+          ray.scatter(seg, j, iso, {rng.next_float(), rng.next_float(), rng.next_float()});
       b = b + ray.finish(c, to_spectrum<S>(glm::vec3(0.7f)), staged[0]);
     }
     REQUIRE(is_finite(a));

@@ -29,8 +29,9 @@ smc::radiance_cache_config config(const testbed& scene) {
 
 // Free flight (eq. 7), wavefront: the recipe "In-scatter vertices" of docs/embedding.md.
 template <typename Recorder>
-glm::vec3 free_flight_wavefront(const testbed& scene, const smc::inscatter_estimator<smc::is1_cv2>& est,
-                                ray r, smc::pcg32& rng, Recorder& rec,
+glm::vec3 free_flight_wavefront(const testbed& scene,
+                                const smc::inscatter_estimator<smc::is1_cv2>& est, ray r,
+                                smc::pcg32& rng, Recorder& rec,
                                 std::vector<smc::inscatter_sample<glm::vec3>>& path) {
   const smc::isotropic_phase phase;
   path.clear();
@@ -81,8 +82,8 @@ glm::vec3 ray_cv_wavefront(const testbed& scene, const smc::ray_estimator<smc::i
       break;
     }
     const glm::vec2 u{rng.next_float(), rng.next_float()};
-    const auto seg = est.begin(r.o, r.d, t0, t1, scene.sigma_t, scene.albedo,
-                               smc::residual_roulette{}, u);
+    const auto seg =
+        est.begin(r.o, r.d, t0, t1, scene.sigma_t, scene.albedo, smc::residual_roulette{}, u);
     bases.push_back(seg.base(scene.background(r.d)));
     value += beta * bases.back();
     if (seg.continuations == 0) break;

@@ -77,12 +77,14 @@ int main(int argc, char** argv) {
     const result b = render_for(scene, cached, seconds, ref, "SMC cache (ray-cv, is1_cv2)");
     const render::image top = render::side_by_side({a.img, b.img, ref.mean}, 2);
     const render::image bottom = render::side_by_side(
-        {render::error_image(a.img, ref.mean, gain), render::error_image(b.img, ref.mean, gain)}, 2);
+        {render::error_image(a.img, ref.mean, gain), render::error_image(b.img, ref.mean, gain)},
+        2);
     render::write_png(render::enlarge(render::stacked({top, bottom}, 2), 4), png);
 
     std::printf("\n%-30s %8s %9s %12s\n", "method", "spp", "seconds", "RMSE");
     std::printf("%-30s %8d %9.2f %12.3e\n", "plain MC (free flight)", a.spp, a.seconds, a.rmse);
-    std::printf("%-30s %8d %9.2f %12.3e\n", "SMC cache (ray-cv, is1_cv2)", b.spp, b.seconds, b.rmse);
+    std::printf("%-30s %8d %9.2f %12.3e\n", "SMC cache (ray-cv, is1_cv2)", b.spp, b.seconds,
+                b.rmse);
     const double ratio = (a.rmse * a.rmse) / (b.rmse * b.rmse) * (a.seconds / b.seconds);
     std::printf("\nMSE ratio at equal time (MC / SMC): %.1fx\n", ratio);
     std::printf("%s: top row MC, SMC, reference; bottom row |error| x %.0f of MC and SMC\n",

@@ -50,7 +50,7 @@ inline bool parse_estimator(const std::string& s, estimator_kind& k) {
 
 struct integrator_settings {
   estimator_kind kind = estimator_kind::ray_cv;
-  float optical_step = 0.3f;               // ray-march step Δ·σ_t
+  float optical_step = 0.3f;                 // ray-march step Δ·σ_t
   float defensive = smc::default_defensive;  // ε of the is1 mixture (1 - ε)·p_cache + ε·p_phase
   // ray-cv: G' through K knots along the ray (knots > 0), or (knots = 0) piecewise constant
   // on the octree nodes; either reads the nodes at ray_cv_level (-1: the leaves)
@@ -199,8 +199,8 @@ class integrator {
   // C: the ray control variate (smc::ray_estimator) on the segment inside the box. beta is
   // the factor of this segment's estimate in the pixel.
   template <typename Rec>
-  glm::vec3 ray_cv(const ray& r, smc::pcg32& rng, Rec& rec, path_stats& st, int bounce,
-                   float beta, const pixel_guide& guide) const {
+  glm::vec3 ray_cv(const ray& r, smc::pcg32& rng, Rec& rec, path_stats& st, int bounce, float beta,
+                   const pixel_guide& guide) const {
     float t0, t1;
     if (!scene_.clip(r, t0, t1)) return scene_.background(r.d);
     ++st.segments;
@@ -211,10 +211,12 @@ class integrator {
     };
     // efficiency: EARS below the camera segment; on it too unless camera_split fixes it
     const bool efficient = settings_.splitting == splitting_kind::efficiency &&
-                           guide.variance > 0.0f && !(bounce == 0 && settings_.camera_split != 1.0f);
+                           guide.variance > 0.0f &&
+                           !(bounce == 0 && settings_.camera_split != 1.0f);
     // roulette on the residual (s = W) below the camera segment, s = camera_split·W on it
-    const auto seg = efficient ? begin(efficiency(beta, guide, bounce))
-                               : begin(smc::residual_splitting{bounce == 0 ? settings_.camera_split : 1.0f});
+    const auto seg =
+        efficient ? begin(efficiency(beta, guide, bounce))
+                  : begin(smc::residual_splitting{bounce == 0 ? settings_.camera_split : 1.0f});
     glm::vec3 result = seg.base(scene_.background(r.d));
     if (bounce >= settings_.max_bounces) return result;
     for (std::uint32_t j = 0; j < seg.continuations; ++j) {

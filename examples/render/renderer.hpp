@@ -137,8 +137,8 @@ class render_session {
             sums_[pixel] += L;
             squares_[pixel] += L * L;
             // the sample variance of recent samples (an exponential window of 64 passes)
-            const double mean = (sums_[pixel].x + sums_[pixel].y + sums_[pixel].z) /
-                                (3.0 * double(spp_ + 1));
+            const double mean =
+                (sums_[pixel].x + sums_[pixel].y + sums_[pixel].z) / (3.0 * double(spp_ + 1));
             const double dev = (L.x + L.y + L.z) / 3.0 - mean;
             const double w = 1.0 / double(std::min(spp_ + 1, 64));
             variance_[pixel] = float((1.0 - w) * double(variance_[pixel]) + w * dev * dev);

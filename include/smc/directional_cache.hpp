@@ -139,7 +139,9 @@ class directional_cache {
 
   // Density of sample() in solid angle at a direction, and in cell k.
   float pdf(const glm::vec3& w) const { return cell_pdf(cell_of_direction(w, shape())); }
-  float cell_pdf(std::uint32_t k) const { return cell_pdf_of(tree_, shape(), uses_uniform_pdf(), k); }
+  float cell_pdf(std::uint32_t k) const {
+    return cell_pdf_of(tree_, shape(), uses_uniform_pdf(), k);
+  }
 
   // Draws ω with density pdf(ω) from u ∈ [0, 1)³: u.x picks the cell through the tree, (u.y,
   // u.z) place (s, t) inside it at full precision.

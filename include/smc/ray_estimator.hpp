@@ -44,9 +44,9 @@ struct medium_piece {
 struct ray_cv_config {
   enum class control_kind { knots, octree };
   control_kind control = control_kind::knots;
-  std::uint32_t knots = 4;                    // K, 1 … max_knots
-  std::uint32_t level = ~std::uint32_t(0);    // the octree level G' reads (default: the leaves)
-  float defensive = default_defensive;        // ε of the in-scatter estimates (is1)
+  std::uint32_t knots = 4;                  // K, 1 … max_knots
+  std::uint32_t level = ~std::uint32_t(0);  // the octree level G' reads (default: the leaves)
+  float defensive = default_defensive;      // ε of the in-scatter estimates (is1)
 };
 
 // What begin() knew about a segment: its weights, its control variate and the continuations
@@ -60,9 +60,9 @@ struct ray_segment {
   float transmittance = 1.0f;             // T: the weight of the radiance behind the segment
   float weight = 0.0f;                    // W = ∫ α e^{-τ} dτ: the in-scattering's
   Spectrum control = spectrum_traits<Spectrum>::zero();  // W·∫_0^1 G' du, exact
-  float predicted_m2 = 0.0f;    // mean of the leaves' learned residual moment along the segment
-  std::uint32_t young = 0;      // residual count of the least-informed of those leaves
-  float splitting = 0.0f;       // s, clamped into [0, max_continuations]
+  float predicted_m2 = 0.0f;        // mean of the leaves' learned residual moment along the segment
+  std::uint32_t young = 0;          // residual count of the least-informed of those leaves
+  float splitting = 0.0f;           // s, clamped into [0, max_continuations]
   std::uint32_t continuations = 0;  // n
   std::uint32_t knots = 0;
   // entries [0, knots) and [0, continuations) are set
@@ -101,7 +101,9 @@ class ray_estimator {
 
   ray_estimator(const cache_type& cache, const ray_cv_config& config = {})
       : cache_(&cache), config_(config), inscatter_(cache, config.defensive) {
-    config_.knots = config.knots < 1 ? 1 : (config.knots > segment::max_knots ? segment::max_knots : config.knots);
+    config_.knots = config.knots < 1
+                        ? 1
+                        : (config.knots > segment::max_knots ? segment::max_knots : config.knots);
   }
 
   const ray_cv_config& config() const { return config_; }
@@ -200,7 +202,8 @@ class ray_estimator {
     } else {
       // immediate learning may have refined the leaf since begin(): then locate again
       const auto& snap = cache_->snapshot();
-      const std::uint32_t n = snap.is_leaf(seg.leaf[j]) ? seg.leaf[j] : snap.locate(seg.position[j]);
+      const std::uint32_t n =
+          snap.is_leaf(seg.leaf[j]) ? seg.leaf[j] : snap.locate(seg.position[j]);
       const vertex_view<Strategy, Spectrum, Phase> v(snap.view(n), phase, -seg.direction,
                                                      inscatter_.defensive());
       return {inscatter_.begin(seg.position[j], v, u), seg.g_prime[j], seg.continuation_weight()};
@@ -219,9 +222,9 @@ class ray_estimator {
     const Spectrum residual = inscatter_.value(c.scatter, L) - c.g_prime;
     if constexpr (Strategy::uses_cache) {
       const auto& s = c.scatter;
-      rec.template record<Strategy::control_variate>(vertex_record<Spectrum>{
-          s.position, s.wi, L, s.g_radiance, s.leaf, s.shape, s.cell,
-          detail::mean_square(residual)});
+      rec.template record<Strategy::control_variate>(
+          vertex_record<Spectrum>{s.position, s.wi, L, s.g_radiance, s.leaf, s.shape, s.cell,
+                                  detail::mean_square(residual)});
     }
     return scale(residual, c.factor);
   }

@@ -210,7 +210,8 @@ stage_summary merge_stage(radiance_cache<Spectrum>& cache,
       ++w;
     }
   bounds.push_back(touched.size());
-  parallel(bounds.size() - 1, [&](std::size_t w) { apply_range(bounds[w], bounds[w + 1], part[w]); });
+  parallel(bounds.size() - 1,
+           [&](std::size_t w) { apply_range(bounds[w], bounds[w + 1], part[w]); });
   for (const auto& c : part) {
     summary.records += c.accepted;
     summary.rejected += c.rejected;

@@ -34,8 +34,8 @@ struct leaf_header {
   const Spectrum* coefficients = nullptr;  // W × H, row-major
   const pdf_tree* pdf = nullptr;           // the q_k
   grid_shape shape{};
-  std::uint32_t node = 0;     // the octree node of this leaf
-  bool uniform = true;        // samples uniformly (directional_cache::uses_uniform_pdf)
+  std::uint32_t node = 0;  // the octree node of this leaf
+  bool uniform = true;     // samples uniformly (directional_cache::uses_uniform_pdf)
   Spectrum mean{}, polar0{}, polar1{};
   float residual_m2 = 0.0f;          // the leaf's learned residual second moment
   std::uint32_t residual_count = 0;  // and how many residuals it has seen
@@ -83,7 +83,7 @@ class leaf_view {
   template <cv_order Order>
   Spectrum control_at(const glm::vec2& st) const {
     return bspline_grid<Spectrum>::template evaluate_raw<Order>(h_->coefficients, h_->shape,
-                                                                 h_->polar0, h_->polar1, st);
+                                                                h_->polar0, h_->polar1, st);
   }
   template <cv_order Order>
   Spectrum control(const glm::vec3& w) const {
@@ -91,7 +91,9 @@ class leaf_view {
   }
 
   // Density of sample() in cell k and at a direction.
-  float cell_pdf(std::uint32_t k) const { return cache::cell_pdf_of(*h_->pdf, h_->shape, h_->uniform, k); }
+  float cell_pdf(std::uint32_t k) const {
+    return cache::cell_pdf_of(*h_->pdf, h_->shape, h_->uniform, k);
+  }
   float pdf(const glm::vec3& w) const { return cell_pdf(cell_of_direction(w, h_->shape)); }
 
   // ω from the cache's PDF, u ∈ [0, 1)³: u.x the cell, (u.y, u.z) the point inside it.
@@ -183,7 +185,8 @@ class cache_snapshot {
       box.lower[a] = bounds_.lower[a] + float(i[a]) * grid_cell_[a];
       box.upper[a] = box.lower[a] + grid_cell_[a];
     }
-    return descend_to(box, p, level - grid_depth_, [this](index m) { return first_child(m); }, n);
+    return descend_to(
+        box, p, level - grid_depth_, [this](index m) { return first_child(m); }, n);
   }
   // G of node n (a leaf's or an inner node's).
   const Spectrum& mean(index n) const { return node_[n].mean; }
