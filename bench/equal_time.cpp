@@ -124,7 +124,7 @@ int main(int argc, char** argv) {
   CLI11_PARSE(app, argc, argv);
 
   try {
-    render::testbed scene;
+    render::world scene;
     scene.albedo = albedo;
     const render::reference ref = render::load_reference(reference);
     render::render_options base;

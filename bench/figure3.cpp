@@ -28,7 +28,7 @@ struct reference {
   double noise_mse = 0.0;  // mean of stderr² over pixels and channels
 };
 
-reference load_or_render_reference(const render::testbed& scene, int width, int spp, int threads,
+reference load_or_render_reference(const render::world& scene, int width, int spp, int threads,
                                    const std::string& dir) {
   std::ostringstream stem;
   stem << dir << "/ref_albedo" << scene.albedo << "_" << width << "_spp" << spp;
@@ -117,7 +117,7 @@ int main(int argc, char** argv) {
          "efficiency,"
          "max_weight,vertices_per_path,cells\n";
   for (float albedo : albedos) {
-    render::testbed scene;
+    render::world scene;
     scene.albedo = albedo;
     const reference ref = load_or_render_reference(scene, width, ref_spp, threads, ref_dir);
     for (const auto& est : estimators)

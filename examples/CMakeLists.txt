@@ -10,10 +10,15 @@ target_link_libraries(smc-mis-nee PRIVATE smc::smc smc_warnings)
 add_test(NAME mis_nee_example COMMAND smc-mis-nee)
 
 # The reference integrator (examples/render): a library for the tests and the study, and the
-# smc-render program. CLI11 and libpng come from Debian (libcli11-dev, libpng-dev).
-add_library(smc_render_core STATIC render/image.cpp)
+# smc-render program. From Debian: CLI11 (libcli11-dev), libpng (libpng-dev), Embree
+# (libembree-dev: the triangle BVH), nlohmann-json (nlohmann-json3-dev: scene files) and
+# tinyobjloader (libtinyobjloader-dev: meshes).
+add_library(smc_render_core STATIC render/image.cpp render/geometry.cpp render/scene_file.cpp)
 target_include_directories(smc_render_core PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/render)
-target_link_libraries(smc_render_core PUBLIC smc::smc PNG::PNG Threads::Threads PRIVATE smc_warnings)
+target_link_libraries(smc_render_core PUBLIC smc::smc PNG::PNG Threads::Threads embree
+  PRIVATE nlohmann_json::nlohmann_json tinyobjloader::tinyobjloader smc_warnings)
+target_compile_definitions(smc_render_core PRIVATE
+  SMC_SCENE_DIR="${CMAKE_CURRENT_SOURCE_DIR}/scenes")
 
 add_executable(smc-render render/render.cpp)
 target_link_libraries(smc-render PRIVATE smc_render_core CLI11::CLI11 smc_warnings)

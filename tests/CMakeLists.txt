@@ -17,6 +17,7 @@ set(SMC_TESTS
   test_radiance_cache
   test_estimator
   test_ray_estimator
+  test_surface
   test_spectrum
   test_recorder
   test_serialize

@@ -2,6 +2,7 @@
 // of every estimator × strategy against a plain-MC reference, and reproducibility.
 #include "integrator.hpp"
 #include "renderer.hpp"
+#include "scene_file.hpp"
 
 #include "statistics.hpp"
 
@@ -31,14 +32,14 @@ render_options small(const char* strategy, estimator_kind kind, std::uint64_t se
   return o;
 }
 
-image render_spp(const testbed& scene, const render_options& o, int spp) {
+image render_spp(const world& scene, const render_options& o, int spp) {
   render_session s(scene, o);
   for (int i = 0; i < spp; ++i) s.run_pass();
   return s.mean();
 }
 
 // The analytic α = 0 value of one camera ray: L_b(ω)·exp(-σ_t · chord).
-glm::vec3 chord_value(const testbed& scene, const ray& r) {
+glm::vec3 chord_value(const world& scene, const ray& r) {
   float t0, t1;
   if (!scene.clip(r, t0, t1)) return scene.background(r.d);
   return scene.background(r.d) * std::exp(-scene.sigma_t * (t1 - t0));
@@ -52,11 +53,14 @@ struct seed_study {
   double mean = 0.0, se = 0.0;
   int dof = 0;
 };
-seed_study study(const testbed& scene, const char* strategy, estimator_kind kind, int runs, int spp,
-                 std::uint64_t seed0, learning_mode learning = learning_mode::staged) {
+seed_study study(const world& scene, const char* strategy, estimator_kind kind, int runs, int spp,
+                 std::uint64_t seed0, learning_mode learning = learning_mode::staged,
+                 bool nee = false) {
   std::vector<double> m;
   for (int r = 0; r < runs; ++r) {
-    render_session s(scene, small(strategy, kind, seed0 + std::uint64_t(r), 16, learning));
+    render_options o = small(strategy, kind, seed0 + std::uint64_t(r), 16, learning);
+    o.integrator.nee = nee;
+    render_session s(scene, o);
     for (int i = 0; i < spp; ++i) s.run_pass();
     m.insert(m.end(), s.pass_means().begin(), s.pass_means().end());
   }
@@ -73,9 +77,9 @@ seed_study study(const testbed& scene, const char* strategy, estimator_kind kind
 }  // namespace
 
 TEST_CASE("albedo 0: every estimate is the analytic chord formula", "[render]") {
-  testbed scene;
+  world scene;
   scene.albedo = 0.0f;
-  const camera cam{16, 16};
+  const camera cam(view{}, 16, 16);
   for (estimator_kind kind : {estimator_kind::ray_march, estimator_kind::ray_cv}) {
     for (const char* strategy : kStrategies) {
       // per ray: the deterministic estimators give T·L_b exactly
@@ -129,7 +133,7 @@ TEST_CASE("albedo 0: every estimate is the analytic chord formula", "[render]") 
 
 TEST_CASE("albedo 1 with a constant background: energy is conserved", "[render]") {
   const glm::vec3 c(0.5f, 0.7f, 0.9f);
-  const testbed scene = testbed::constant_background(1.0f, c);
+  const world scene = world::constant_background(1.0f, c);
   // plain MC with free flight and with marching: every pixel is exactly c (up to rounding)
   for (estimator_kind kind : {estimator_kind::free_flight, estimator_kind::ray_march}) {
     const image img = render_spp(scene, small("mc", kind, 5), 8);
@@ -159,7 +163,7 @@ TEST_CASE("albedo 1 with a constant background: energy is conserved", "[render]"
 }
 
 TEST_CASE("every estimator x strategy is unbiased against the reference", "[render]") {
-  testbed scene;
+  world scene;
   scene.albedo = 0.8f;
   // reference: plain free-flight MC, many independent runs
   const seed_study ref = study(scene, "mc", estimator_kind::free_flight, 8, 128, 1000);
@@ -177,7 +181,7 @@ TEST_CASE("every estimator x strategy is unbiased against the reference", "[rend
 }
 
 TEST_CASE("one thread and a fixed seed give the same image twice", "[render]") {
-  testbed scene;
+  world scene;
   for (estimator_kind kind : kEstimators) {
     const image a = render_spp(scene, small("is1_cv2", kind, 42, 16, learning_mode::immediate), 8);
     const image b = render_spp(scene, small("is1_cv2", kind, 42, 16, learning_mode::immediate), 8);
@@ -207,7 +211,7 @@ TEST_CASE("PFM files round-trip", "[render]") {
 }
 
 TEST_CASE("staged learning: bit-identical images and caches for 1 and 2 threads", "[render]") {
-  testbed scene;
+  world scene;
   for (estimator_kind kind : kEstimators) {
     auto run = [&](int threads, int stage_spp) {
       render_options o = small("is1_cv2", kind, 5, 32);
@@ -252,14 +256,14 @@ TEST_CASE("staged learning: bit-identical images and caches for 1 and 2 threads"
 }
 
 TEST_CASE("immediate learning refuses more than one thread", "[render]") {
-  testbed scene;
+  world scene;
   render_options o = small("is1_cv2", estimator_kind::free_flight, 1, 16, learning_mode::immediate);
   o.threads = 2;
   CHECK_THROWS_WITH(render_session(scene, o), Catch::Contains("single-threaded"));
 }
 
 TEST_CASE("a tiny memory budget stops refinement and the render stays unbiased", "[render]") {
-  testbed scene;
+  world scene;
   scene.albedo = 0.8f;
   const seed_study ref = study(scene, "mc", estimator_kind::free_flight, 8, 128, 1000);
   std::vector<double> m;
@@ -285,4 +289,102 @@ TEST_CASE("a tiny memory budget stops refinement and the render stays unbiased",
   CHECK(worst_bytes <= budget);
   CHECK(smc_test::student_t_two_sided((mean - ref.mean) / se, double(m.size() - 1)) >=
         smc_test::test_alpha);
+}
+
+// ---- surfaces, emitters and scene files (the two-lights scene, docs/scenes.md) ----
+
+TEST_CASE("two-lights: every estimator x strategy is unbiased against plain MC", "[render]") {
+  const world scene = load_scene("two-lights");
+  REQUIRE(scene.has_surfaces());
+  REQUIRE(scene.surfaces->light_count() == 2);
+  const seed_study ref = study(scene, "mc", estimator_kind::free_flight, 8, 256, 3000);
+  for (estimator_kind kind : kEstimators)
+    for (const char* strategy : kStrategies)
+      for (bool nee : {false, true}) {
+        if (nee && kind == estimator_kind::ray_march) continue;  // refused (free-flight, ray-cv)
+        const seed_study s = study(scene, strategy, kind, 4, 64, 4000, learning_mode::staged, nee);
+        const double se = std::sqrt(s.se * s.se + ref.se * ref.se);
+        const double t = (s.mean - ref.mean) / se;
+        INFO(estimator_name(kind) << " " << strategy << (nee ? " + NEE" : "") << " mean " << s.mean
+                                  << " ref " << ref.mean << " se " << se);
+        CHECK(smc_test::student_t_two_sided(t, s.dof) >= smc_test::test_alpha);
+      }
+}
+
+TEST_CASE("two-lights: next-event estimation lowers plain MC's error", "[render]") {
+  const world scene = load_scene("two-lights");
+  const seed_study implicit = study(scene, "mc", estimator_kind::free_flight, 4, 128, 5000);
+  const seed_study nee =
+      study(scene, "mc", estimator_kind::free_flight, 4, 128, 5000, learning_mode::staged, true);
+  INFO("implicit " << implicit.mean << " +- " << implicit.se << ", NEE " << nee.mean << " +- "
+                   << nee.se);
+  CHECK(nee.se < 0.7 * implicit.se);
+}
+
+TEST_CASE("ray-march refuses next-event estimation", "[render]") {
+  const world scene = load_scene("two-lights");
+  render_options o = small("is1_cv2", estimator_kind::ray_march, 1);
+  o.integrator.nee = true;
+  CHECK_THROWS_AS(render_session(scene, o), std::invalid_argument);
+}
+
+TEST_CASE("a scene file describing the testbed renders the built-in testbed bit for bit",
+          "[render]") {
+  const world file = parse_scene(R"({
+      "name": "testbed-as-file",
+      "camera": { "eye": [0, 0, 4], "look_at": [0, 0, 0], "up": [0, 1, 0], "fov": 40 },
+      "medium": { "box": { "min": [-1, -1, -1], "max": [1, 1, 1] }, "sigma_t": 3, "albedo": 0.8 },
+      "background": { "top": [1.0, 0.85, 0.6], "bottom": [0.1, 0.25, 0.6] } })",
+                                 ".", "inline");
+  CHECK_FALSE(file.has_surfaces());
+  const world built_in;
+  for (estimator_kind kind : kEstimators) {
+    const image a = render_spp(file, small("is1_cv2", kind, 3), 4);
+    const image b = render_spp(built_in, small("is1_cv2", kind, 3), 4);
+    CHECK(a.pixels == b.pixels);
+  }
+}
+
+TEST_CASE("scene files: every error names the file and the value", "[render]") {
+  auto message = [](const std::string& json) {
+    try {
+      parse_scene(json, ".", "scene.json");
+    } catch (const std::runtime_error& e) {
+      return std::string(e.what());
+    }
+    return std::string("no error");
+  };
+  const std::string medium = R"("medium": { "box": { "min": [-1,-1,-1], "max": [1,1,1] },
+                                 "sigma_t": 1, "albedo": 0.5 })";
+  CHECK_THAT(message("{ " + medium + ", }"), Catch::Contains("scene.json"));  // not JSON
+  CHECK_THAT(message("{ " + medium + ", \"shapez\": [] }"),
+             Catch::Contains("unknown key 'shapez'"));
+  CHECK_THAT(message("{ }"), Catch::Contains("missing 'medium'"));
+  CHECK_THAT(message(R"({ "medium": { "box": { "min": [1,1,1], "max": [-1,-1,-1] },
+                          "sigma_t": 1, "albedo": 0.5 } })"),
+             Catch::Contains("scene.json.medium.box"));
+  CHECK_THAT(message("{ " + medium + R"(, "materials": { "m": { "reflectance": [1.5, 0, 0] } } })"),
+             Catch::Contains("reflectance must be in [0, 1)"));
+  CHECK_THAT(message("{ " + medium +
+                     R"(, "materials": { "m": {} }, "shapes": [ { "type": "mesh",
+                         "material": "m", "file": "no-such-file.obj" } ] })"),
+             Catch::Contains("no-such-file.obj"));
+  CHECK_THAT(message("{ " + medium +
+                     R"(, "shapes": [ { "type": "sphere", "material": "x", "centre": [0,0,0],
+                         "radius": 0.1 } ] })"),
+             Catch::Contains("scene.json.shapes[0]: unknown material 'x'"));
+  CHECK_THAT(message("{ " + medium +
+                     R"(, "materials": { "m": {} }, "shapes": [ { "type": "quad", "material": "m",
+                         "corner": [0,0,0], "edge0": [1,0,0], "edge1": [2,0,0] } ] })"),
+             Catch::Contains("non-empty"));
+  CHECK_THAT(message("{ " + medium + R"(, "camera": { "fov": "wide" } })"),
+             Catch::Contains("fov must be a number"));
+  CHECK_THROWS_WITH(load_scene("no-such-scene"), Catch::Contains("unknown scene"));
+}
+
+TEST_CASE("the bunny asset loads as its provenance describes", "[render]") {
+  const world scene = load_scene("two-lights");
+  // 3674 bunny triangles + 2 per quad (floor, wall, light); one sphere
+  CHECK(scene.surfaces->triangle_count() == 3674 + 6);
+  CHECK(scene.surfaces->sphere_count() == 1);
 }

@@ -19,7 +19,7 @@ using namespace render;
 
 namespace {
 
-smc::radiance_cache_config config(const testbed& scene) {
+smc::radiance_cache_config config(const world& scene) {
   smc::radiance_cache_config c;
   c.bounds = scene.box;
   c.threshold = 32.0;
@@ -29,7 +29,7 @@ smc::radiance_cache_config config(const testbed& scene) {
 
 // Free flight (eq. 7), wavefront: the recipe "In-scatter vertices" of docs/embedding.md.
 template <typename Recorder>
-glm::vec3 free_flight_wavefront(const testbed& scene,
+glm::vec3 free_flight_wavefront(const world& scene,
                                 const smc::inscatter_estimator<smc::is1_cv2>& est, ray r,
                                 smc::pcg32& rng, Recorder& rec,
                                 std::vector<smc::inscatter_sample<glm::vec3>>& path) {
@@ -66,7 +66,7 @@ glm::vec3 free_flight_wavefront(const testbed& scene,
 // The ray control variate, wavefront, with roulette (s ≤ 1, so a path is a chain): the recipe
 // "Ray segments" of docs/embedding.md.
 template <typename Recorder>
-glm::vec3 ray_cv_wavefront(const testbed& scene, const smc::ray_estimator<smc::is1_cv2>& est, ray r,
+glm::vec3 ray_cv_wavefront(const world& scene, const smc::ray_estimator<smc::is1_cv2>& est, ray r,
                            smc::pcg32& rng, Recorder& rec,
                            std::vector<smc::ray_continuation<glm::vec3>>& path,
                            std::vector<glm::vec3>& bases, glm::vec3* walked) {
@@ -104,8 +104,8 @@ glm::vec3 ray_cv_wavefront(const testbed& scene, const smc::ray_estimator<smc::i
 
 TEST_CASE("free flight: the wavefront recipe records exactly what the recursion does",
           "[wavefront]") {
-  testbed scene;
-  const camera cam{16, 16};
+  world scene;
+  const camera cam(view{}, 16, 16);
   smc::radiance_cache<glm::vec3> a(config(scene)), b(config(scene));
   integrator_settings set;
   set.kind = estimator_kind::free_flight;
@@ -128,8 +128,8 @@ TEST_CASE("free flight: the wavefront recipe records exactly what the recursion 
 }
 
 TEST_CASE("ray-cv: the wavefront recipe records exactly what the recursion does", "[wavefront]") {
-  testbed scene;
-  const camera cam{16, 16};
+  world scene;
+  const camera cam(view{}, 16, 16);
   smc::radiance_cache<glm::vec3> a(config(scene)), b(config(scene));
   integrator_settings set;
   set.kind = estimator_kind::ray_cv;

@@ -27,7 +27,7 @@ struct result {
   int spp = 0;
 };
 
-result render_for(const render::testbed& scene, const render::render_options& opt, double seconds,
+result render_for(const render::world& scene, const render::render_options& opt, double seconds,
                   const render::reference& ref, const char* label) {
   render::render_session session(scene, opt);
   render::progress_bar bar(label);
@@ -62,7 +62,7 @@ int main(int argc, char** argv) {
 
   try {
     const render::reference ref = render::load_reference(reference);
-    render::testbed scene;
+    render::world scene;
     scene.albedo = 0.8f;
     render::render_options mc;  // 64 × 64, as the reference
     mc.threads = threads;

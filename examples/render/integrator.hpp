@@ -1,18 +1,29 @@
-// The reference medium integrator for the testbed: three unbiased estimators of the radiance
-// along a ray, each with the cache used through one of the six strategies (mc = is0_cv0).
+// The reference integrator: three unbiased estimators of the radiance along a ray, each with
+// the cache used through one of the six strategies (mc = is0_cv0).
 //   free_flight (A, eq. 7, Fig. 2): analog distance sampling; at every collision the
 //              in-scatter estimator runs, recursively, and records.
 //   ray_march   (B, eq. 8-9): steps of optical depth `optical_step`; the scattering point in a
 //              step is drawn ∝ e^{-σ_t s} on [0, Δ]; one new ray per step over the 1 + 4π
 //              domain; every step records.
 //   ray_cv      (C, method.md §8): smc::ray_estimator on every segment in the medium:
-//              T·L_b + W·∫G' + (W/s)·Σ_j (L̂_i(x_j) - G'(x_j)), W = α(1 - T), the forced
+//              T·L_end + W·∫G' + (W/s)·Σ_j (L̂_i(x_j) - G'(x_j)), W = α(1 - T), the forced
 //              points stratified along the segment, s continuations in expectation chosen by
 //              the splitting policy (smc/splitting.hpp): roulette (s = W, the default),
 //              efficiency (EARS-style, from the leaves' residual moments and the pixel's
 //              variance and cost, which the renderer passes as a pixel_guide).
-// Paths are cut after max_bounces scattering events (1000 by default: never reached on the
-// testbed, documented as the only approximation).
+// Surfaces (scene.hpp, geometry.hpp; method.md "Surfaces"): a segment ends at the closest
+// surface or escapes to the background. An emitter's front adds its emission (implicit light
+// sampling, as the paper's Figure 4). A diffuse surface continues with Russian roulette
+// (probability ρ_max, times T at a ray-cv segment's end, whose T·L_end weight it then
+// absorbs) through smc::surface_estimator: the strategy's mixture with a cosine lobe, and the
+// cell-constant control variate whose cosine-weighted integral is exact (G always, the
+// residual under the roulette); the record goes to the same cache. Outside the cache's box,
+// and for plain MC, cosine sampling.
+// Next-event estimation (settings.nee) adds, at every medium and surface vertex, one light
+// sample weighted against the vertex's direction density by the balance heuristic; the
+// emission a traced direction then hits carries the complementary weight.
+// Paths are cut after max_bounces scattering events (1000 by default: never reached in the
+// scenes, documented as the only approximation).
 #pragma once
 
 #include "scene.hpp"
@@ -20,10 +31,12 @@
 #include <smc/estimator.hpp>
 #include <smc/random.hpp>
 #include <smc/ray_estimator.hpp>
+#include <smc/surface_estimator.hpp>
 
 #include <algorithm>
 #include <cmath>
 #include <cstdint>
+#include <stdexcept>
 #include <string>
 
 namespace render {
@@ -62,6 +75,9 @@ struct integrator_settings {
   // ray and its control variate (docs/results.md, "Equal time": 5 is the measured optimum)
   float camera_split = 5.0f;
   float s_min = 0.05f, s_max = 4.0f;  // efficiency: the clamp of s
+  // surfaces: ε of the mixture (1 - ε)·p_cache + ε·p_cosine (bounds the weight by ρ/ε)
+  float surface_defensive = 0.3f;
+  bool nee = false;  // next-event estimation of the emitters, MIS (balance) with the tracing
   int max_bounces = 1000;
 };
 
@@ -102,14 +118,19 @@ class integrator {
 
   // The cache is only read here; records go to the recorder passed to radiance(). With a
   // staged recorder per thread any number of threads may call radiance() at once.
-  integrator(const testbed& scene, const cache_type& cache, const integrator_settings& s)
+  integrator(const world& scene, const cache_type& cache, const integrator_settings& s)
       : scene_(scene),
         cache_(cache),
         settings_(s),
+        nee_(s.nee && scene.has_surfaces() && scene.surfaces->light_count() > 0),
         inscatter_(cache, s.defensive),
+        surface_(cache, s.surface_defensive),
         step_(cache, s.defensive),
         ray_(cache, ray_config(s)),
-        deep_(cache, ray_config(s, true)) {}
+        deep_(cache, ray_config(s, true)) {
+    if (s.nee && s.kind == estimator_kind::ray_march)
+      throw std::invalid_argument("next-event estimation: free-flight or ray-cv only");
+  }
 
   static smc::ray_cv_config ray_config(const integrator_settings& s, bool deep = false) {
     smc::ray_cv_config c;
@@ -129,16 +150,34 @@ class integrator {
     ++st.paths;
     switch (settings_.kind) {
       case estimator_kind::free_flight:
-        return free_flight(r, rng, rec, st, 0);
+        return free_flight(r, rng, rec, st, 0, 0.0f);
       case estimator_kind::ray_march:
         return march_ray(r, rng, rec, st, 0);
       case estimator_kind::ray_cv:
       default:
-        return ray_cv(r, rng, rec, st, 0, 1.0f, guide);
+        return ray_cv(r, rng, rec, st, 0, 1.0f, guide, 0.0f);
     }
   }
 
  private:
+  // Where a ray leaves the medium: its closest surface (if any) and the medium part before it.
+  struct extent {
+    bool hit = false;
+    surface_hit surface;
+    bool medium = false;  // [t0, t1] is the medium segment, ending at the surface if it is nearer
+    float t0 = 0.0f, t1 = 0.0f;
+  };
+  extent trace_extent(const ray& r) const {
+    extent e;
+    e.hit = scene_.intersect(r, e.surface);
+    e.medium = scene_.clip(r, e.t0, e.t1);
+    if (e.hit && e.medium) {
+      e.t1 = std::min(e.t1, e.surface.t);
+      e.medium = e.t0 < e.t1;
+    }
+    return e;
+  }
+
   float exp_sample(smc::pcg32& rng) const {
     return -std::log1p(-rng.next_float()) / scene_.sigma_t;
   }
@@ -151,36 +190,146 @@ class integrator {
     ++st.vertices;
     st.max_weight = std::max(st.max_weight, s.weight());
   }
+  static float max_component(const glm::vec3& v) { return std::max(v.x, std::max(v.y, v.z)); }
+
+  // e^{-σ_t · (length of r.o + [0, dist]·r.d inside the box)}.
+  float transmittance(const ray& r, float dist) const {
+    float t0, t1;
+    if (!scene_.clip(r, t0, t1)) return 1.0f;
+    const float len = std::min(t1, dist) - t0;
+    return len > 0.0f ? std::exp(-scene_.sigma_t * len) : 1.0f;
+  }
+
+  // Next-event estimation at x for the lobe Φ(ω_o, ·) (a phase function or a cosine lobe):
+  // one point on the emitters, f·T·L_e/(p_light + p_trace) — the balance heuristic's share
+  // of the light technique; p_trace(ω) is the density the vertex traces ω with.
+  template <typename Lobe, typename TracePdf>
+  glm::vec3 next_event(const glm::vec3& x, const glm::vec3& wo, const Lobe& lobe,
+                       TracePdf&& trace_pdf, smc::pcg32& rng) const {
+    const light_sample ls = scene_.surfaces->sample_light(next3(rng));
+    const glm::vec3 d = ls.position - x;
+    const float dist2 = glm::dot(d, d), dist = std::sqrt(dist2);
+    if (!(dist > 0.0f)) return glm::vec3(0.0f);
+    const glm::vec3 w = d / dist;
+    const float cos_l = -glm::dot(ls.normal, w), f = lobe.eval(wo, w);
+    if (!(cos_l > 0.0f) || !(f > 0.0f)) return glm::vec3(0.0f);
+    const ray shadow{x, w};
+    if (!scene_.surfaces->unoccluded(shadow, dist * (1.0f - 1e-4f))) return glm::vec3(0.0f);
+    const float p_light = ls.pdf_area * dist2 / cos_l;
+    return ls.emission * (f * transmittance(shadow, dist) / (p_light + trace_pdf(w)));
+  }
+  // The tracing technique's balance weight for emission hit at the end of r, which a vertex
+  // traced with density trace_pdf (0: a camera ray, or no NEE: weight 1).
+  float emission_weight(const ray& r, const surface_hit& h, float trace_pdf) const {
+    if (!nee_ || !(trace_pdf > 0.0f) || h.light < 0) return 1.0f;
+    const float cos_l = std::abs(glm::dot(h.normal, r.d));
+    const float p_light = scene_.surfaces->light_pdf_area(h.light) * h.t * h.t / cos_l;
+    return p_light > 0.0f ? trace_pdf / (trace_pdf + p_light) : 1.0f;
+  }
+
+  // The radiance a ray brings from where it leaves the medium: the background, or the surface
+  // it hits (emission, and a diffuse bounce traced with probability continue_scale·ρ_max).
+  template <typename Rec, typename Trace>
+  glm::vec3 exit_radiance(const ray& r, const extent& e, float continue_scale, float trace_pdf,
+                          smc::pcg32& rng, Rec& rec, path_stats& st, int bounce,
+                          Trace&& trace) const {
+    if (!e.hit) return scene_.background(r.d);
+    const surface_hit& h = e.surface;
+    const material& m = scene_.surfaces->material_of(h.material);
+    const float cos_o = -glm::dot(h.normal, r.d);
+    glm::vec3 L(0.0f);
+    if (m.emits() && cos_o > 0.0f) L = m.emission * emission_weight(r, h, trace_pdf);
+    if (!m.reflects() || bounce >= settings_.max_bounces) return L;
+    const glm::vec3 n = cos_o > 0.0f ? h.normal : -h.normal;
+    const glm::vec3 x = h.position + kSurfaceOffset * n;
+    const smc::cosine_lobe lobe{n};
+    const float q = std::min(1.0f, continue_scale * max_component(m.reflectance));
+    const bool inside = scene_.box.contains(x);  // the cache covers the medium's box
+    if constexpr (Strategy::uses_cache) {
+      if (inside) {
+        const smc::surface_lobe slobe{n};
+        const auto v = surface_.view(x, -r.d, slobe);
+        if (nee_)
+          L += m.reflectance *
+               next_event(
+                   x, -r.d, slobe, [&](const glm::vec3& w) { return q * v.pdf(w); }, rng);
+        // G always, the residual (f - g)/p with probability q (residual roulette)
+        const glm::vec3 G = surface_.integral(v);
+        if (!(rng.next_float() < q)) return L + m.reflectance * G;
+        const auto s = surface_.begin(x, v, G, next3(rng));
+        note(st, s);
+        glm::vec3 Li(0.0f);
+        if (s.traced()) {
+          Li = trace(ray{x, s.direction()}, q * s.pdf);
+          surface_.record(s, Li, rec);
+        }
+        return L + m.reflectance * (G + (surface_.value(s, Li) - G) * (1.0f / q));
+      }
+    }
+    if (nee_)
+      L += m.reflectance *
+           next_event(
+               x, -r.d, lobe, [&](const glm::vec3& w) { return q * lobe.pdf(-r.d, w); }, rng);
+    if (!(rng.next_float() < q)) return L;
+    const glm::vec3 u = next3(rng);
+    const smc::phase_sample ps = lobe.sample(-r.d, {u.y, u.z});
+    ++st.vertices;
+    return L + m.reflectance * (trace(ray{x, ps.direction}, q * ps.pdf) * (1.0f / q));
+  }
 
   // A: analog free flight; α·(G + (f - g)/p) at each collision.
   template <typename Rec>
-  glm::vec3 free_flight(const ray& r, smc::pcg32& rng, Rec& rec, path_stats& st, int bounce) const {
-    float t0, t1;
-    if (!scene_.clip(r, t0, t1)) return scene_.background(r.d);
-    const float t = t0 + exp_sample(rng);
-    if (!(t < t1)) return scene_.background(r.d);
+  glm::vec3 free_flight(const ray& r, smc::pcg32& rng, Rec& rec, path_stats& st, int bounce,
+                        float trace_pdf) const {
+    const extent e = trace_extent(r);
+    auto next = [&](const ray& child, float pdf) {
+      return free_flight(child, rng, rec, st, bounce + 1, pdf);
+    };
+    if (!e.medium) return exit_radiance(r, e, 1.0f, trace_pdf, rng, rec, st, bounce, next);
+    const float t = e.t0 + exp_sample(rng);
+    if (!(t < e.t1)) return exit_radiance(r, e, 1.0f, trace_pdf, rng, rec, st, bounce, next);
     if (bounce >= settings_.max_bounces) return glm::vec3(0.0f);
     const glm::vec3 x = r.o + t * r.d;
-    const auto s = inscatter_.begin(x, -r.d, phase_, next3(rng));
+    glm::vec3 direct(0.0f);
+    smc::inscatter_sample<glm::vec3> s;
+    if constexpr (Strategy::uses_cache) {
+      const auto v = inscatter_.view(x, -r.d, phase_);
+      s = inscatter_.begin(x, v, next3(rng));
+      if (nee_)
+        direct = next_event(
+            x, -r.d, phase_, [&](const glm::vec3& w) { return v.pdf(w); }, rng);
+    } else {
+      s = inscatter_.begin(x, -r.d, phase_, next3(rng));
+      if (nee_)
+        direct = next_event(
+            x, -r.d, phase_, [&](const glm::vec3& w) { return phase_.pdf(-r.d, w); }, rng);
+    }
     note(st, s);
-    const glm::vec3 L = free_flight({x, s.direction()}, rng, rec, st, bounce + 1);
+    const glm::vec3 L = free_flight({x, s.direction()}, rng, rec, st, bounce + 1, s.pdf);
     inscatter_.record(s, L, rec);
-    return scene_.albedo * inscatter_.value(s, L);
+    return scene_.albedo * (inscatter_.value(s, L) + direct);
   }
 
   // B: stochastic ray marching, one step estimate per step, recursively along the ray.
   template <typename Rec>
   glm::vec3 march_ray(const ray& r, smc::pcg32& rng, Rec& rec, path_stats& st, int bounce) const {
-    float t0, t1;
-    if (!scene_.clip(r, t0, t1)) return scene_.background(r.d);
-    return march(r, t0, t1, rng, rec, st, bounce);
+    const extent e = trace_extent(r);
+    if (!e.medium) return march_exit(r, e, rng, rec, st, bounce);
+    return march(r, e, e.t0, rng, rec, st, bounce);
   }
   template <typename Rec>
-  glm::vec3 march(const ray& r, float t, float t1, smc::pcg32& rng, Rec& rec, path_stats& st,
+  glm::vec3 march_exit(const ray& r, const extent& e, smc::pcg32& rng, Rec& rec, path_stats& st,
+                       int bounce) const {
+    return exit_radiance(r, e, 1.0f, 0.0f, rng, rec, st, bounce, [&](const ray& child, float) {
+      return march_ray(child, rng, rec, st, bounce + 1);
+    });
+  }
+  template <typename Rec>
+  glm::vec3 march(const ray& r, const extent& e, float t, smc::pcg32& rng, Rec& rec, path_stats& st,
                   int bounce) const {
-    if (!(t < t1)) return scene_.background(r.d);
+    if (!(t < e.t1)) return march_exit(r, e, rng, rec, st, bounce);
     const float delta = settings_.optical_step / scene_.sigma_t;
-    const float len = std::min(delta, t1 - t);
+    const float len = std::min(delta, e.t1 - t);
     const float k_t = std::exp(-scene_.sigma_t * len);
     const float k_s = (1.0f - k_t) * scene_.albedo;
     const glm::vec3 x = r.o + (t + std::min(truncated_exp_sample(rng, 1.0f - k_t), len)) * r.d;
@@ -189,25 +338,30 @@ class integrator {
     note(st, s);
     glm::vec3 L(0.0f);
     if (!s.scattered)
-      L = march(r, t + len, t1, rng, rec, st, bounce);
+      L = march(r, e, t + len, rng, rec, st, bounce);
     else if (bounce < settings_.max_bounces)
       L = march_ray({x, s.direction()}, rng, rec, st, bounce + 1);
     step_.record(s, L, rec);
     return step_.value(s, L);
   }
 
-  // C: the ray control variate (smc::ray_estimator) on the segment inside the box. beta is
-  // the factor of this segment's estimate in the pixel.
+  // C: the ray control variate (smc::ray_estimator) on the medium segment. beta is the factor
+  // of this segment's estimate in the pixel; trace_pdf the density its origin traced it with.
   template <typename Rec>
   glm::vec3 ray_cv(const ray& r, smc::pcg32& rng, Rec& rec, path_stats& st, int bounce, float beta,
-                   const pixel_guide& guide) const {
-    float t0, t1;
-    if (!scene_.clip(r, t0, t1)) return scene_.background(r.d);
+                   const pixel_guide& guide, float trace_pdf) const {
+    const extent e = trace_extent(r);
+    auto next = [&](float scale) {
+      return [&, scale](const ray& child, float pdf) {
+        return ray_cv(child, rng, rec, st, bounce + 1, beta * scale, guide, pdf);
+      };
+    };
+    if (!e.medium) return exit_radiance(r, e, 1.0f, trace_pdf, rng, rec, st, bounce, next(1.0f));
     ++st.segments;
     const glm::vec2 u{rng.next_float(), rng.next_float()};
     const smc::ray_estimator<Strategy>& est = bounce == 0 ? ray_ : deep_;
     auto begin = [&](const auto& policy) {
-      return est.begin(r.o, r.d, t0, t1, scene_.sigma_t, scene_.albedo, policy, u);
+      return est.begin(r.o, r.d, e.t0, e.t1, scene_.sigma_t, scene_.albedo, policy, u);
     };
     // efficiency: EARS below the camera segment; on it too unless camera_split fixes it
     const bool efficient = settings_.splitting == splitting_kind::efficiency &&
@@ -217,14 +371,33 @@ class integrator {
     const auto seg =
         efficient ? begin(efficiency(beta, guide, bounce))
                   : begin(smc::residual_splitting{bounce == 0 ? settings_.camera_split : 1.0f});
-    glm::vec3 result = seg.base(scene_.background(r.d));
+    // the radiance behind the segment, weighted T in the base: a surface bounce there is
+    // traced with probability T·ρ_max (the T·L_end term stays unbiased, analog in T)
+    const float T = seg.transmittance;
+    glm::vec3 result =
+        !e.hit
+            ? seg.base(scene_.background(r.d))
+            : (T > 0.0f ? seg.base(exit_radiance(r, e, T, trace_pdf, rng, rec, st, bounce, next(T)))
+                        : seg.base(glm::vec3(0.0f)));
     if (bounce >= settings_.max_bounces) return result;
     for (std::uint32_t j = 0; j < seg.continuations; ++j) {
       const auto c = est.scatter(seg, j, phase_, next3(rng));
       note(st, c.scatter);
-      const glm::vec3 L =
-          ray_cv({c.position(), c.direction()}, rng, rec, st, bounce + 1, beta * c.weight(), guide);
-      result += est.finish(c, L, rec);
+      glm::vec3 direct(0.0f);
+      if (nee_) {
+        const glm::vec3 wo = -r.d;
+        if constexpr (Strategy::uses_cache) {
+          const auto v = est.inscatter().view(c.position(), wo, phase_);
+          direct = next_event(
+              c.position(), wo, phase_, [&](const glm::vec3& w) { return v.pdf(w); }, rng);
+        } else {
+          direct = next_event(
+              c.position(), wo, phase_, [&](const glm::vec3& w) { return phase_.pdf(wo, w); }, rng);
+        }
+      }
+      const glm::vec3 L = ray_cv({c.position(), c.direction()}, rng, rec, st, bounce + 1,
+                                 beta * c.weight(), guide, c.scatter.pdf);
+      result += est.finish(c, L, rec) + direct * c.factor;
     }
     return result;
   }
@@ -242,11 +415,16 @@ class integrator {
     return policy;
   }
 
-  const testbed& scene_;
+  // New rays leave a surface this far along its normal (the scenes are of unit scale).
+  static constexpr float kSurfaceOffset = 1e-4f;
+
+  const world& scene_;
   const cache_type& cache_;
   integrator_settings settings_;
+  bool nee_;
   smc::isotropic_phase phase_;
   smc::inscatter_estimator<Strategy> inscatter_;
+  smc::surface_estimator<Strategy> surface_;  // with ε = surface_defensive
   smc::step_estimator<Strategy> step_;
   smc::ray_estimator<Strategy> ray_, deep_;  // the camera segment's, and the others'
 };

@@ -1,11 +1,14 @@
-// smc-render: the reference volumetric path tracer for the testbed scene (docs/scenes.md),
-// with the SMC radiance cache in any of the paper's strategies and three estimators.
+// smc-render: the reference volumetric path tracer (docs/scenes.md: the built-in testbed and
+// two-lights scenes, or a JSON scene file), with the SMC radiance cache in any of the paper's
+// strategies and three estimators.
 //
 //   smc-render --scene testbed --albedo 0.8 --width 64 --height 64 --spp 256
 //              --strategy is1_cv2 --threshold 256 --seed 1 --threads 2 --output out.pfm
+//   smc-render --scene two-lights --time 30 --threads 2 --png two-lights.png
 #include "image.hpp"
 #include "progress.hpp"
 #include "renderer.hpp"
+#include "scene_file.hpp"
 
 #include <CLI/CLI.hpp>
 
@@ -25,8 +28,11 @@ int main(int argc, char** argv) {
   bool quiet = false;
   std::string learning = "staged", save_cache, load_cache;
   int stage_spp = 1;
-  app.add_option("--scene", scene_name, "scene")->check(CLI::IsMember({"testbed"}));
-  app.add_option("--albedo", albedo, "single-scattering albedo")->check(CLI::Range(0.0f, 1.0f));
+  app.add_option("--scene", scene_name,
+                 "testbed | two-lights | a scene file (.json, docs/scenes.md)");
+  auto* albedo_opt = app.add_option("--albedo", albedo,
+                                    "single-scattering albedo (default: the scene's; testbed 0.8)")
+                         ->check(CLI::Range(0.0f, 1.0f));
   app.add_option("--width", width, "image width")->check(CLI::Range(1, 16384));
   app.add_option("--height", height, "image height")->check(CLI::Range(1, 16384));
   auto* spp_opt = app.add_option("--spp", spp, "samples per pixel")->check(CLI::Range(1, 1 << 24));
@@ -63,6 +69,12 @@ int main(int argc, char** argv) {
       ->check(CLI::Range(1e-3f, 8.0f));
   app.add_option("--defensive", settings.defensive, "is1 mixture weight of phase sampling")
       ->check(CLI::Range(0.0f, 1.0f));
+  app.add_option("--surface-defensive", settings.surface_defensive,
+                 "is1 mixture weight of cosine sampling at surface vertices")
+      ->check(CLI::Range(0.0f, 1.0f));
+  app.add_flag("--nee", settings.nee,
+               "next-event estimation of the emitters (MIS, balance heuristic); free-flight and "
+               "ray-cv");
   app.add_option("--threshold", threshold, "refinement criterion T (mean record counter)")
       ->check(CLI::Range(1.0, 1e12));
   app.add_option("--max-depth", max_depth, "octree depth bound")->check(CLI::Range(0u, 12u));
@@ -77,6 +89,10 @@ int main(int argc, char** argv) {
   app.add_option("--threads", threads, "render threads")->check(CLI::Range(1, 256));
   app.add_option("--output", output, "PFM output");
   app.add_option("--png", png, "tone-mapped sRGB PNG output");
+  std::string output_stderr;
+  app.add_option("--output-stderr", output_stderr,
+                 "PFM of each pixel's standard error (plain MC: a reference's noise, for "
+                 "--reference)");
   app.add_option("--learning", learning,
                  "staged (any thread count, reproducible) | immediate (paper-exact, 1 thread)")
       ->check(CLI::IsMember({"staged", "immediate"}));
@@ -94,8 +110,8 @@ int main(int argc, char** argv) {
   if (spp == 0 && time_budget == 0.0) spp = 16;
 
   try {
-    render::testbed scene;
-    scene.albedo = albedo;
+    render::world scene = render::load_scene(scene_name);
+    if (albedo_opt->count() > 0) scene.albedo = albedo;
     render::render_options opt;
     opt.width = width;
     opt.height = height;
@@ -126,6 +142,12 @@ int main(int argc, char** argv) {
     bar.finish();
     const render::image img = session.mean();
     if (!output.empty()) render::write_pfm(img, output);
+    if (!output_stderr.empty()) {
+      if (session.uses_cache())
+        throw std::invalid_argument(
+            "--output-stderr: per-pixel errors need independent samples (strategy mc)");
+      render::write_pfm(session.standard_error(), output_stderr);
+    }
     if (!save_cache.empty()) session.save_cache(save_cache);
     if (!png.empty()) render::write_png(img, png);
 
@@ -138,8 +160,9 @@ int main(int argc, char** argv) {
     const double secs = session.seconds();
     session.end_stage();  // the records of a last, partial stage
     std::printf(
-        "scene testbed, albedo %.2f, %dx%d, estimator %s, strategy %s, %s learning, threads %d\n",
-        albedo, width, height, estimator.c_str(), strategy.c_str(), learning.c_str(), threads);
+        "scene %s, albedo %.2f, %dx%d, estimator %s, strategy %s%s, %s learning, threads %d\n",
+        scene.name.c_str(), double(scene.albedo), width, height, estimator.c_str(),
+        strategy.c_str(), settings.nee ? " + NEE" : "", learning.c_str(), threads);
     std::printf(
         "time %.3f s, %d spp, %.3g paths/s, %.3g vertices/s, %.2f vertices/path, max weight %.1f\n",
         secs, session.spp(), double(st.paths) / secs, double(st.vertices) / secs,

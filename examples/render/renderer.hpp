@@ -1,4 +1,4 @@
-// A progressive render of the testbed: passes of one sample per pixel, over tiles on a
+// A progressive render of a scene (scene.hpp): passes of one sample per pixel, over tiles on a
 // persistent thread pool, into per-pixel sums; the cache (if the strategy uses one) learns
 // online:
 //   staged (default): each thread buffers its records; after every stage_spp passes they are
@@ -63,10 +63,10 @@ class render_session {
  public:
   render_session(const render_session&) = delete;  // trace_ captures this
   render_session& operator=(const render_session&) = delete;
-  render_session(const testbed& scene, const render_options& opt)
+  render_session(const world& scene, const render_options& opt)
       : scene_(scene),
         opt_(opt),
-        camera_{opt.width, opt.height},
+        camera_(scene.camera, opt.width, opt.height),
         sums_(std::size_t(opt.width) * std::size_t(opt.height), glm::dvec3(0.0)),
         squares_(sums_.size(), glm::dvec3(0.0)),
         variance_(sums_.size(), 0.0f),
@@ -222,7 +222,7 @@ class render_session {
   }
 
  private:
-  const testbed& scene_;
+  const world& scene_;
   render_options opt_;
   camera camera_;
   std::unique_ptr<smc::radiance_cache<glm::vec3>> cache_;

@@ -1,7 +1,13 @@
-// The `testbed` scene of docs/scenes.md (the paper's §5 test-bed, made exact): a box
-// [-1, 1]^3 of homogeneous isotropic medium, σ_t = 3, albedo α, lit by a gradient background
-// at infinity, seen by a pinhole camera at (0, 0, 4) looking down -z with a 40° vertical FOV.
+// A scene of the reference renderer (docs/scenes.md): a box of homogeneous medium (σ_t,
+// albedo α, isotropic or Henyey-Greenstein), optional surfaces and emitters (geometry.hpp),
+// a gradient background at infinity and a pinhole camera. The default-constructed world is the
+// `testbed` (the paper's §5 test-bed, made exact): the box [-1, 1]^3, σ_t = 3, albedo α, lit by
+// the gradient background, seen from (0, 0, 4) down -z with a 40° vertical FOV, no surfaces.
+// Built-in scenes and the JSON scene files are made by scene_file.hpp.
 #pragma once
+
+#include "geometry.hpp"
+#include "ray.hpp"
 
 #include <smc/octree.hpp>
 
@@ -9,33 +15,49 @@
 #include <glm/vec3.hpp>
 
 #include <cmath>
+#include <limits>
+#include <memory>
 #include <string>
 
 namespace render {
 
-struct ray {
-  glm::vec3 o;
-  glm::vec3 d;  // unit
+// Where the camera is and where it looks (a pinhole, vertical field of view in degrees).
+struct view {
+  glm::vec3 eye{0.0f, 0.0f, 4.0f};
+  glm::vec3 look_at{0.0f, 0.0f, 0.0f};
+  glm::vec3 up{0.0f, 1.0f, 0.0f};
+  float fov_degrees = 40.0f;
 };
 
-struct testbed {
+struct world {
+  std::string name = "testbed";
   float sigma_t = 3.0f;
   float albedo = 0.8f;
   smc::aabb box{glm::vec3(-1.0f), glm::vec3(1.0f)};
   glm::vec3 top{1.0f, 0.85f, 0.6f};
   glm::vec3 bottom{0.1f, 0.25f, 0.6f};
+  view camera;
+  std::shared_ptr<const geometry> surfaces;  // null: the medium alone
 
-  // A constant background c (the energy-conservation check: at α = 1 every pixel is c).
-  static testbed constant_background(float albedo, glm::vec3 c) {
-    testbed s;
+  // The testbed with a constant background c (the energy-conservation check: at α = 1 every
+  // pixel is c).
+  static world constant_background(float albedo, glm::vec3 c) {
+    world s;
     s.albedo = albedo;
     s.top = s.bottom = c;
     return s;
   }
 
+  bool has_surfaces() const { return surfaces && !surfaces->empty(); }
+
   // L_b(ω) = bottom + (top - bottom)·(ω_y + 1)/2, ω the escaping ray's travel direction.
   glm::vec3 background(const glm::vec3& d) const {
     return bottom + (top - bottom) * (0.5f * (d.y + 1.0f));
+  }
+
+  // The closest surface along r (false: none, or no surfaces at all).
+  bool intersect(const ray& r, surface_hit& hit) const {
+    return has_surfaces() && surfaces->intersect(r, std::numeric_limits<float>::infinity(), hit);
   }
 
   // The part [t0, t1] of the ray inside the box (t ≥ 0); false if it misses.
@@ -57,17 +79,30 @@ struct testbed {
   }
 };
 
-// Pinhole camera of scenes.md: pixel (x, y) from the top-left, offset (u, v) ∈ [0, 1)².
+// Pinhole camera: pixel (x, y) from the top-left, offset (u, v) ∈ [0, 1)²; with the testbed's
+// view the direction is normalize(px, py, -1) of scenes.md exactly.
 struct camera {
   int width = 64, height = 64;
   glm::vec3 eye{0.0f, 0.0f, 4.0f};
+  glm::vec3 right{1.0f, 0.0f, 0.0f}, up{0.0f, 1.0f, 0.0f}, forward{0.0f, 0.0f, -1.0f};
   float tan_half_fov = std::tan(20.0f * 3.14159265358979f / 180.0f);
+
+  camera() = default;
+  camera(const view& v, int w, int h)
+      : width(w),
+        height(h),
+        eye(v.eye),
+        tan_half_fov(std::tan(0.5f * v.fov_degrees * 3.14159265358979f / 180.0f)) {
+    forward = glm::normalize(v.look_at - v.eye);
+    right = glm::normalize(glm::cross(forward, v.up));
+    up = glm::cross(right, forward);
+  }
 
   ray generate(int x, int y, float u, float v) const {
     const float px = (2.0f * (float(x) + u) / float(width) - 1.0f) * tan_half_fov *
                      (float(width) / float(height));
     const float py = (1.0f - 2.0f * (float(y) + v) / float(height)) * tan_half_fov;
-    return {eye, glm::normalize(glm::vec3(px, py, -1.0f))};
+    return {eye, glm::normalize(px * right + py * up + forward)};
   }
 };
 

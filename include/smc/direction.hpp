@@ -25,6 +25,7 @@ namespace smc {
 inline constexpr float pi = 3.14159265358979323846f;
 inline constexpr float two_pi = 2.0f * pi;
 inline constexpr float four_pi = 4.0f * pi;
+inline constexpr float inv_pi = 1.0f / pi;
 inline constexpr float inv_four_pi = 1.0f / four_pi;
 inline constexpr float one_minus_epsilon = 0x1.fffffep-1f;  // largest float below 1
 

@@ -44,6 +44,28 @@ struct isotropic_phase {
   }
 };
 
+// A diffuse surface's cosine lobe around its unit normal n, as a directional density of the
+// same shape: Φ(ω_o, ω_i) = max(0, n·ω_i)/π, normalised over the sphere (0 below the surface).
+// A renderer passes it where the estimators take a phase function, so that a surface vertex
+// draws from the cache's mixture (1 - ε)·p_cache + ε·p_cosine (method.md, "Surfaces"); the
+// reflected radiance is then ρ·L·Φ/p. Sampling is Malley's method (cosine-weighted).
+struct cosine_lobe {
+  glm::vec3 n{0.0f, 0.0f, 1.0f};
+  float eval(const glm::vec3&, const glm::vec3& wi) const {
+    const float c = glm::dot(n, wi);
+    return c > 0.0f ? c * inv_pi : 0.0f;
+  }
+  float pdf(const glm::vec3& wo, const glm::vec3& wi) const { return eval(wo, wi); }
+  phase_sample sample(const glm::vec3& wo, const glm::vec2& u) const {
+    const float r = std::sqrt(u.x), phi = two_pi * u.y;
+    const float z = std::sqrt(1.0f - u.x > 0.0f ? 1.0f - u.x : 0.0f);
+    glm::vec3 x, y;
+    orthonormal_basis(n, x, y);
+    const glm::vec3 wi = glm::normalize(r * std::cos(phi) * x + r * std::sin(phi) * y + z * n);
+    return {wi, eval(wo, wi)};  // the density at the returned (rounded) direction
+  }
+};
+
 // Henyey-Greenstein: Φ = (1 - g²) / (4π (1 + g² + 2g cos θ)^{3/2}) with cos θ = ω_o·ω_i, so
 // g > 0 scatters forward (ω_i ≈ -ω_o, the incoming ray's travel direction). E[-ω_o·ω_i] = g.
 // g is clamped to [-0.999, 0.999] (as pbrt-v4 clamps to ±0.99): at |g| → 1 the density

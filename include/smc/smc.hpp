@@ -18,4 +18,5 @@
 #include "smc/spectrum.hpp"
 #include "smc/splitting.hpp"
 #include "smc/strategy.hpp"
+#include "smc/surface_estimator.hpp"
 #include "smc/vertex_view.hpp"

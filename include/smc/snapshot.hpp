@@ -90,6 +90,12 @@ class leaf_view {
     return control_at<Order>(direction_to_st(w));
   }
 
+  // The coefficient c_k of cell k (the mean of its records: g̃ of order 0 there), k < cells.
+  const Spectrum& coefficient(std::uint32_t k) const {
+    assert(k < h_->shape.cells());
+    return h_->coefficients[k];
+  }
+
   // Density of sample() in cell k and at a direction.
   float cell_pdf(std::uint32_t k) const {
     return cache::cell_pdf_of(*h_->pdf, h_->shape, h_->uniform, k);

@@ -51,6 +51,7 @@ class vertex_view {
         eps_(Strategy::importance_sampling ? detail::clamp_defensive(defensive) : 1.0f) {}
 
   const leaf_view<Spectrum>& leaf() const { return leaf_; }
+  const Phase& phase_function() const { return *phase_; }
   const glm::vec3& wo() const { return wo_; }
   float defensive() const { return eps_; }
 

@@ -1,0 +1,252 @@
+#include "scene_file.hpp"
+
+#include <tiny_obj_loader.h>
+#include <nlohmann/json.hpp>
+
+#include <glm/geometric.hpp>
+
+#include <cmath>
+#include <cstdlib>
+#include <fstream>
+#include <map>
+#include <set>
+#include <sstream>
+#include <stdexcept>
+
+#ifndef SMC_SCENE_DIR
+#define SMC_SCENE_DIR "examples/scenes"
+#endif
+
+namespace render {
+
+namespace {
+
+using json = nlohmann::json;
+
+struct bad_scene : std::runtime_error {
+  using std::runtime_error::runtime_error;
+};
+
+// Reads values with their JSON path in every error, and refuses unknown keys (typos).
+class reader {
+ public:
+  reader(const json& j, std::string path) : j_(j), path_(std::move(path)) {
+    if (!j_.is_object()) fail("must be an object");
+  }
+  void allow(std::initializer_list<const char*> keys) const {
+    const std::set<std::string> ok(keys.begin(), keys.end());
+    for (auto it = j_.begin(); it != j_.end(); ++it)
+      if (!ok.count(it.key())) fail("unknown key '" + it.key() + "'");
+  }
+  bool has(const char* key) const { return j_.contains(key); }
+  reader child(const char* key) const { return {at(key), path_ + "." + key}; }
+  const json& at(const char* key) const {
+    if (!j_.contains(key)) fail(std::string("missing '") + key + "'");
+    return j_.at(key);
+  }
+  float number(const char* key) const {
+    const json& v = at(key);
+    if (!v.is_number()) fail(std::string(key) + " must be a number");
+    const float f = v.get<float>();
+    if (!std::isfinite(f)) fail(std::string(key) + " must be finite");
+    return f;
+  }
+  float number(const char* key, float fallback) const { return has(key) ? number(key) : fallback; }
+  glm::vec3 vec3(const char* key) const {
+    const json& v = at(key);
+    if (!v.is_array() || v.size() != 3) fail(std::string(key) + " must be an array of 3 numbers");
+    glm::vec3 r;
+    for (int i = 0; i < 3; ++i) {
+      if (!v[std::size_t(i)].is_number()) fail(std::string(key) + " must be an array of 3 numbers");
+      r[i] = v[std::size_t(i)].get<float>();
+      if (!std::isfinite(r[i])) fail(std::string(key) + " must be finite");
+    }
+    return r;
+  }
+  glm::vec3 vec3(const char* key, glm::vec3 fallback) const {
+    return has(key) ? vec3(key) : fallback;
+  }
+  std::string string(const char* key) const {
+    const json& v = at(key);
+    if (!v.is_string()) fail(std::string(key) + " must be a string");
+    return v.get<std::string>();
+  }
+  [[noreturn]] void fail(const std::string& what) const { throw bad_scene(path_ + ": " + what); }
+  const json& value() const { return j_; }
+  const std::string& path() const { return path_; }
+
+ private:
+  const json& j_;
+  std::string path_;
+};
+
+std::string join(const std::string& dir, const std::string& file) {
+  if (file.empty() || file[0] == '/' || dir.empty()) return file;
+  return dir + "/" + file;
+}
+
+// An OBJ's triangles (polygons fan-triangulated by tinyobjloader), all groups merged.
+void read_obj(const std::string& path, std::vector<glm::vec3>& positions,
+              std::vector<glm::uvec3>& triangles) {
+  tinyobj::ObjReaderConfig config;
+  config.triangulate = true;
+  config.vertex_color = false;
+  tinyobj::ObjReader obj;
+  if (!obj.ParseFromFile(path, config))
+    throw bad_scene(path + ": " + (obj.Error().empty() ? "cannot read the OBJ" : obj.Error()));
+  const auto& v = obj.GetAttrib().vertices;
+  for (std::size_t i = 0; i + 2 < v.size(); i += 3) positions.push_back({v[i], v[i + 1], v[i + 2]});
+  for (const auto& shape : obj.GetShapes()) {
+    const auto& idx = shape.mesh.indices;
+    for (std::size_t i = 0; i + 2 < idx.size(); i += 3) {
+      const int a = idx[i].vertex_index, b = idx[i + 1].vertex_index, c = idx[i + 2].vertex_index;
+      if (a < 0 || b < 0 || c < 0) throw bad_scene(path + ": a face has no vertex index");
+      triangles.push_back({unsigned(a), unsigned(b), unsigned(c)});
+    }
+  }
+  if (triangles.empty()) throw bad_scene(path + ": no triangles");
+}
+
+glm::vec3 rotate_y(const glm::vec3& p, float degrees) {
+  const float a = degrees * 3.14159265358979f / 180.0f, c = std::cos(a), s = std::sin(a);
+  return {c * p.x + s * p.z, p.y, -s * p.x + c * p.z};
+}
+
+}  // namespace
+
+std::vector<std::string> scene_names() { return {"testbed", "two-lights"}; }
+
+world load_scene(const std::string& name) {
+  if (name == "testbed") return world{};
+  if (name == "two-lights") {
+    const char* dir = std::getenv("SMC_SCENE_DIR");
+    return load_scene_file(std::string(dir && *dir ? dir : SMC_SCENE_DIR) + "/two-lights.json");
+  }
+  if (name.size() > 5 && name.compare(name.size() - 5, 5, ".json") == 0)
+    return load_scene_file(name);
+  std::string known;
+  for (const auto& n : scene_names()) known += " " + n;
+  throw std::runtime_error("unknown scene '" + name + "' (built in:" + known +
+                           "; or a scene file ending in .json)");
+}
+
+world load_scene_file(const std::string& path) {
+  std::ifstream in(path);
+  if (!in) throw std::runtime_error("cannot read the scene file " + path);
+  std::stringstream text;
+  text << in.rdbuf();
+  const std::size_t slash = path.find_last_of('/');
+  return parse_scene(text.str(), slash == std::string::npos ? "." : path.substr(0, slash), path);
+}
+
+world parse_scene(const std::string& text, const std::string& directory,
+                  const std::string& origin) {
+  json root;
+  try {
+    root = json::parse(text, nullptr, true, /*ignore_comments=*/true);
+  } catch (const json::parse_error& e) {
+    throw std::runtime_error(origin + ": " + e.what());
+  }
+  try {
+    const reader r(root, origin);
+    r.allow({"name", "camera", "medium", "background", "materials", "shapes"});
+    world w;
+    w.name = r.has("name") ? r.string("name") : origin;
+    if (r.has("camera")) {
+      const reader c = r.child("camera");
+      c.allow({"eye", "look_at", "up", "fov"});
+      w.camera.eye = c.vec3("eye", w.camera.eye);
+      w.camera.look_at = c.vec3("look_at", w.camera.look_at);
+      w.camera.up = c.vec3("up", w.camera.up);
+      w.camera.fov_degrees = c.number("fov", w.camera.fov_degrees);
+      if (!(w.camera.fov_degrees > 0.0f && w.camera.fov_degrees < 180.0f))
+        c.fail("fov must be in (0, 180)");
+      const glm::vec3 f = w.camera.look_at - w.camera.eye;
+      if (!(glm::length(f) > 0.0f) || !(glm::length(glm::cross(f, w.camera.up)) > 0.0f))
+        c.fail("eye, look_at and up must span a view (distinct, up not along the view)");
+    }
+    {
+      const reader m = r.child("medium");
+      m.allow({"box", "sigma_t", "albedo"});
+      const reader b = m.child("box");
+      b.allow({"min", "max"});
+      w.box = {b.vec3("min"), b.vec3("max")};
+      if (!w.box.valid()) b.fail("min must be below max on every axis");
+      w.sigma_t = m.number("sigma_t");
+      w.albedo = m.number("albedo");
+      if (!(w.sigma_t > 0.0f)) m.fail("sigma_t must be > 0");
+      if (!(w.albedo >= 0.0f && w.albedo <= 1.0f)) m.fail("albedo must be in [0, 1]");
+    }
+    if (r.has("background")) {
+      const reader b = r.child("background");
+      b.allow({"top", "bottom", "constant"});
+      if (b.has("constant")) {
+        if (b.has("top") || b.has("bottom")) b.fail("either constant or top and bottom");
+        w.top = w.bottom = b.vec3("constant");
+      } else {
+        w.top = b.vec3("top");
+        w.bottom = b.vec3("bottom");
+      }
+      for (int c = 0; c < 3; ++c)
+        if (!(w.top[c] >= 0.0f && w.bottom[c] >= 0.0f)) b.fail("radiance must be >= 0");
+    }
+    auto geo = std::make_shared<geometry>();
+    std::map<std::string, std::uint32_t> materials;
+    if (r.has("materials")) {
+      const reader ms = r.child("materials");
+      for (auto it = ms.value().begin(); it != ms.value().end(); ++it) {
+        const reader m(it.value(), ms.path() + "." + it.key());
+        m.allow({"reflectance", "emission"});
+        material mat;
+        mat.reflectance = m.vec3("reflectance", glm::vec3(0.0f));
+        mat.emission = m.vec3("emission", glm::vec3(0.0f));
+        try {
+          materials[it.key()] = geo->add_material(mat);
+        } catch (const std::invalid_argument& e) {
+          m.fail(e.what());
+        }
+      }
+    }
+    if (r.has("shapes")) {
+      const json& shapes = r.at("shapes");
+      if (!shapes.is_array()) r.fail("shapes must be an array");
+      for (std::size_t i = 0; i < shapes.size(); ++i) {
+        const reader s(shapes[i], origin + ".shapes[" + std::to_string(i) + "]");
+        const std::string type = s.string("type");
+        const std::string mname = s.string("material");
+        const auto mat = materials.find(mname);
+        if (mat == materials.end()) s.fail("unknown material '" + mname + "'");
+        try {
+          if (type == "quad") {
+            s.allow({"type", "material", "corner", "edge0", "edge1"});
+            geo->add_quad(s.vec3("corner"), s.vec3("edge0"), s.vec3("edge1"), mat->second);
+          } else if (type == "sphere") {
+            s.allow({"type", "material", "centre", "radius"});
+            geo->add_sphere(s.vec3("centre"), s.number("radius"), mat->second);
+          } else if (type == "mesh") {
+            s.allow({"type", "material", "file", "scale", "rotate_y", "translate"});
+            std::vector<glm::vec3> p;
+            std::vector<glm::uvec3> t;
+            read_obj(join(directory, s.string("file")), p, t);
+            const float scale = s.number("scale", 1.0f), angle = s.number("rotate_y", 0.0f);
+            if (!(scale > 0.0f)) s.fail("scale must be > 0");
+            const glm::vec3 offset = s.vec3("translate", glm::vec3(0.0f));
+            for (auto& v : p) v = rotate_y(v * scale, angle) + offset;
+            geo->add_mesh(p, t, mat->second);
+          } else {
+            s.fail("unknown shape type '" + type + "' (quad, sphere, mesh)");
+          }
+        } catch (const std::invalid_argument& e) {
+          s.fail(e.what());
+        }
+      }
+    }
+    geo->commit();
+    if (!geo->empty()) w.surfaces = std::move(geo);
+    return w;
+  } catch (const json::exception& e) {
+    throw std::runtime_error(origin + ": " + e.what());
+  }
+}
+
+}  // namespace render

@@ -1,0 +1,155 @@
+// The surface vertex estimator (smc/surface_estimator.hpp): unbiased for every strategy while
+// the cache learns, its view's pdf is the density it samples, the control variate's integral
+// is exact (E[g/p] = G), and the control variate lowers the variance.
+#include "smc/random.hpp"
+#include "smc/surface_estimator.hpp"
+
+#include "fields.hpp"
+#include "statistics.hpp"
+
+#include <catch2/catch.hpp>
+
+#include <cmath>
+#include <vector>
+
+using namespace smc;
+using smc_test::field_kind;
+
+namespace {
+
+const glm::dvec3 kChannelWeights(1.0, 2.0, 3.0);
+const glm::vec3 kNormal = glm::normalize(glm::vec3(0.3f, 0.8f, -0.5f));
+const glm::vec3 kWo = glm::normalize(glm::vec3(0.1f, 0.7f, 0.4f));
+
+radiance_cache_config test_config() {
+  radiance_cache_config c;
+  c.threshold = 32.0;
+  c.max_depth = 4;
+  return c;
+}
+
+glm::vec3 near_point(pcg32& rng, const glm::vec3& x, float r) {
+  return x + r * (glm::vec3(rng.next_float(), rng.next_float(), rng.next_float()) * 2.0f - 1.0f);
+}
+glm::vec3 next3(pcg32& rng) {
+  const float a = rng.next_float(), b = rng.next_float();
+  return {a, b, rng.next_float()};
+}
+
+// n surface estimates (ρ = 1) near x, the cache learning from them; L noisy with unit mean.
+template <typename Strategy>
+smc_test::batch_stat run_surface(field_kind f, int n, std::uint64_t seed, float defensive,
+                                 const glm::dvec3& exact, double* variance = nullptr) {
+  radiance_cache<glm::vec3> cache(test_config());
+  const surface_estimator<Strategy> est(cache, defensive);
+  immediate_recorder<> rec(cache);
+  const surface_lobe lobe{kNormal};
+  pcg32 rng(seed, 21);
+  smc_test::batch_stat stat(n);
+  double sum2 = 0.0;
+  for (int i = 0; i < n; ++i) {
+    const glm::vec3 x = near_point(rng, glm::vec3(0.2f, -0.3f, 0.1f), 0.1f);
+    const auto v = est.view(x, kWo, lobe);
+    const glm::vec3 G = est.integral(v);
+    const auto s = est.begin(x, v, G, next3(rng));
+    glm::vec3 L(0.0f);
+    const float noise = 2.0f * rng.next_float();
+    if (s.traced()) {
+      L = smc_test::field(f, s.direction()) * noise;
+      est.record(s, L, rec);
+    }
+    const double d = glm::dot(glm::dvec3(est.value(s, L)) - exact, kChannelWeights);
+    stat.add(d);
+    if (i >= n / 2) sum2 += d * d;  // the learned half
+  }
+  if (variance) *variance = sum2 / double(n - n / 2);
+  return stat;
+}
+
+}  // namespace
+
+TEMPLATE_TEST_CASE("surface estimates are unbiased while the cache learns", "[surface]", is0_cv0,
+                   is0_cv1, is0_cv2, is1_cv0, is1_cv1, is1_cv2) {
+  std::uint64_t seed = 5000;
+  const cosine_lobe cosine{kNormal};
+  for (field_kind f : {field_kind::smooth, field_kind::lobe, field_kind::hemisphere}) {
+    const glm::dvec3 exact = smc_test::exact_integral(f, cosine, kWo);
+    for (float defensive : {0.3f, 0.05f}) {
+      const auto stat = run_surface<TestType>(f, 100000, seed++, defensive, exact);
+      INFO(TestType::name() << " " << smc_test::field_name(f) << " eps " << defensive << ": bias "
+                            << stat.mean() << " se " << stat.standard_error());
+      CHECK(std::abs(stat.mean()) <= smc_test::batch_stat::z_threshold * stat.standard_error());
+    }
+  }
+}
+
+TEST_CASE("the surface control variate lowers the variance of importance sampling alone",
+          "[surface]") {
+  const glm::dvec3 exact = smc_test::exact_integral(field_kind::smooth, cosine_lobe{kNormal}, kWo);
+  double v_cv0 = 0.0, v_cv1 = 0.0, v_cv2 = 0.0;
+  run_surface<is1_cv0>(field_kind::smooth, 100000, 7, 0.3f, exact, &v_cv0);
+  run_surface<is1_cv1>(field_kind::smooth, 100000, 7, 0.3f, exact, &v_cv1);
+  run_surface<is1_cv2>(field_kind::smooth, 100000, 7, 0.3f, exact, &v_cv2);
+  INFO("variance per estimate: cv0 " << v_cv0 << " cv1 " << v_cv1 << " cv2 " << v_cv2);
+  CHECK(v_cv1 < 0.5 * v_cv0);
+  CHECK(v_cv2 < 0.5 * v_cv0);
+}
+
+TEST_CASE("a surface view's pdf(w) is the density its sample() draws with, and g/p has mean G",
+          "[surface]") {
+  radiance_cache<glm::vec3> cache(test_config());
+  const surface_estimator<is1_cv2> est(cache, 0.25f);
+  immediate_recorder<> rec(cache);
+  const surface_lobe lobe{kNormal};
+  const glm::vec3 x(0.3f, -0.4f, 0.2f);
+  pcg32 rng(9100, 3);
+  for (int i = 0; i < 100000; ++i) {
+    const glm::vec3 p = near_point(rng, x, 0.05f);
+    const auto v = est.view(p, kWo, lobe);
+    const auto s = est.begin(p, v, est.integral(v), next3(rng));
+    if (s.traced()) est.record(s, smc_test::field(field_kind::lobe, s.direction()), rec);
+  }
+  const auto view = est.view(x, kWo, lobe);
+  REQUIRE_FALSE(view.leaf().uniform());
+  const glm::vec3 G = est.integral(view);
+  const grid_shape bins{128, 64};
+  std::vector<double> observed(bins.cells(), 0.0), expected(bins.cells(), 0.0);
+  const int samples = 1000000;
+  std::uint64_t mismatch = 0;
+  smc_test::batch_stat ratio(samples);  // g/p - G, per channel-weighted sum
+  for (int i = 0; i < samples; ++i) {
+    const auto s = est.begin(x, view, G, next3(rng));
+    observed[cell_of_direction(s.direction(), bins)] += 1.0;
+    mismatch += !(std::abs(view.pdf(s.direction()) - s.pdf) <= 1e-4f * s.pdf);
+    ratio.add(glm::dot(glm::dvec3(s.g) / double(s.pdf) - glm::dvec3(G), kChannelWeights));
+  }
+  double total = 0.0;
+  for (std::uint32_t b = 0; b < bins.cells(); ++b) {
+    for (int k = 0; k < 16; ++k) {
+      const glm::vec2 st =
+          sample_cell_st(b, bins, {(float(k % 4) + 0.5f) / 4.0f, (float(k / 4) + 0.5f) / 4.0f});
+      expected[b] += double(view.pdf(st_to_direction(st))) * bins.cell_solid_angle() / 16.0;
+    }
+    total += expected[b];
+  }
+  CHECK(std::abs(total - 1.0) <= 2e-3);
+  for (auto& e : expected) e *= samples / total;
+  const auto res = smc_test::chi2_test(observed, expected);
+  INFO("chi2 " << res.statistic << " dof " << res.dof << " pdf mismatches " << mismatch
+               << "; E[g/p] - G = " << ratio.mean() << " se " << ratio.standard_error());
+  CHECK(res.p_value >= smc_test::test_alpha);
+  CHECK(double(mismatch) <= 1e-4 * samples);
+  CHECK(std::abs(ratio.mean()) <= smc_test::batch_stat::z_threshold * ratio.standard_error());
+  CHECK(glm::dot(glm::dvec3(G), kChannelWeights) > 0.0);
+}
+
+TEST_CASE("a leaf too fine for the surface table uses no control variate, unbiased", "[surface]") {
+  radiance_cache<glm::vec3> cache(test_config());
+  const surface_estimator<is1_cv2> est(cache, 0.3f, /*max_cv_cells=*/0);
+  const auto v = est.view(glm::vec3(0.0f), kWo, surface_lobe{kNormal});
+  const glm::vec3 G = est.integral(v);
+  CHECK(G == glm::vec3(0.0f));
+  pcg32 rng(4, 4);
+  const auto s = est.begin(glm::vec3(0.0f), v, G, next3(rng));
+  CHECK(s.g == glm::vec3(0.0f));
+}
