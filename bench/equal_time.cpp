@@ -1,4 +1,5 @@
-// The equal-time study: each configuration renders the testbed for the same wall time on the
+// The equal-time study: each configuration renders a scene (the testbed by default, or any
+// scene smc-render takes) for the same wall time on the
 // same threads, and its error against a long reference (its own noise removed, scenes.md) is
 // compared with the first configuration's (plain free-flight MC by default). Repetitions are
 // interleaved across configurations (A B C A B C ...) so that a shared, noisy machine slows
@@ -7,16 +8,20 @@
 //   smc-equal-time --reference REF.pfm --seconds 45 --threads 2 --repeat 3
 //       --config "mc: strategy=mc estimator=free-flight" --config "smc: strategy=is1_cv2"
 //       --csv out.csv --png out.png
+//   smc-equal-time --scene two-lights --width 128 --reference REF.pfm --seconds 120
+//       --config "mc: strategy=mc estimator=free-flight" --config "is1_cv2: strategy=is1_cv2"
+//       --inset 40,60,24 --png figure4.png     (insets: x,y,size crops, magnified below)
 //
 // A configuration is "name: key=value ...", keys: strategy, estimator, knots, deep-knots,
 // level, step,
 // defensive, threshold, max-depth, dir-depth, splitting (roulette|efficiency), split
 // (roulette: expected continuations per unit of W at the camera segment), s-max, learning
-// (staged|immediate), stage-spp. Unset keys keep smc-render's
+// (staged|immediate), stage-spp, nee (0|1), surface-defensive. Unset keys keep smc-render's
 // defaults.
 #include "image.hpp"
 #include "progress.hpp"
 #include "renderer.hpp"
+#include "scene_file.hpp"
 
 #include <CLI/CLI.hpp>
 
@@ -85,6 +90,11 @@ configuration parse(const std::string& text, const render::render_options& base)
           v == "immediate" ? render::learning_mode::immediate : render::learning_mode::staged;
     else if (k == "stage-spp")
       o.stage_spp = std::stoi(v);
+    else if (k == "nee") {
+      if (v != "0" && v != "1") throw std::invalid_argument("nee must be 0 or 1: " + v);
+      o.integrator.nee = v == "1";
+    } else if (k == "surface-defensive")
+      o.integrator.surface_defensive = std::stof(v);
     else
       throw std::invalid_argument("unknown key " + k);
   }
@@ -99,8 +109,10 @@ struct tally {
 }  // namespace
 
 int main(int argc, char** argv) {
-  CLI::App app{"smc-equal-time: configurations of the testbed at equal wall time"};
-  std::vector<std::string> configs;
+  CLI::App app{"smc-equal-time: configurations of a scene at equal wall time"};
+  std::vector<std::string> configs, insets;
+  std::string scene_name = "testbed";
+  float exposure = 1.0f;
   std::string reference, csv_path, png;
   double seconds = 20.0;
   float albedo = 0.8f;
@@ -112,7 +124,11 @@ int main(int argc, char** argv) {
       ->required()
       ->check(CLI::ExistingFile);
   app.add_option("--seconds", seconds, "wall time per run")->check(CLI::PositiveNumber);
-  app.add_option("--albedo", albedo)->check(CLI::Range(0.0f, 1.0f));
+  app.add_option("--scene", scene_name, "testbed | two-lights | a scene file (.json)");
+  auto* albedo_opt =
+      app.add_option("--albedo", albedo, "(default: the scene's)")->check(CLI::Range(0.0f, 1.0f));
+  app.add_option("--inset", insets, "x,y,size: a square crop shown magnified below the renders");
+  app.add_option("--exposure", exposure, "PNG exposure")->check(CLI::PositiveNumber);
   app.add_option("--threads", threads)->check(CLI::Range(1, 256));
   app.add_option("--repeat", repeat, "runs per configuration (seeds seed, seed + 1, ...)")
       ->check(CLI::Range(1, 1000));
@@ -124,8 +140,8 @@ int main(int argc, char** argv) {
   CLI11_PARSE(app, argc, argv);
 
   try {
-    render::world scene;
-    scene.albedo = albedo;
+    render::world scene = render::load_scene(scene_name);
+    if (scene_name == "testbed" || albedo_opt->count() > 0) scene.albedo = albedo;
     const render::reference ref = render::load_reference(reference);
     render::render_options base;
     base.width = base.height = width;
@@ -165,8 +181,8 @@ int main(int argc, char** argv) {
               << s.seconds() << "," << s.spp() << "," << rmse << "," << rmse * rmse << "," << pps
               << "," << vpp << "\n";
       }
-    std::printf("\ntestbed albedo %.2f, %dx%d, %.0f s per run, %d threads, %d run(s) each\n",
-                double(albedo), width, width, seconds, threads, repeat);
+    std::printf("\n%s albedo %.2f, %dx%d, %.0f s per run, %d threads, %d run(s) each\n",
+                scene.name.c_str(), double(scene.albedo), width, width, seconds, threads, repeat);
     std::printf("%-22s %10s %9s %11s %12s %12s %10s %10s\n", "configuration", "RMSE", "spp",
                 "paths/s", "vert/path", "MSE ratio", "cost", "fewer spp");
     const double mse0 = t[0].mse / t[0].runs, pps0 = t[0].paths_per_s / t[0].runs;
@@ -181,12 +197,30 @@ int main(int argc, char** argv) {
         "(MSE ratio: the baseline's MSE over this one's at equal time; cost: time per "
         "camera path relative to the baseline; fewer spp: the baseline's variance per "
         "sample over this one's, i.e. how many fewer samples reach equal error)\n");
-    if (!png.empty()) {  // top: the renders; bottom: |render - reference| x 25
+    if (!png.empty()) {  // the renders; |render - reference| x 25; each inset magnified
       std::vector<render::image> errors;
       for (const auto& img : last) errors.push_back(render::error_image(img, ref.mean, 25.0f));
-      const render::image rows =
-          render::stacked({render::side_by_side(last, 2), render::side_by_side(errors, 2)}, 2);
-      render::write_png(render::enlarge(rows, 4), png);
+      const int k = width >= 256 ? 1 : (width >= 128 ? 2 : 4);
+      std::vector<render::image> rows{render::enlarge(render::side_by_side(last, 2), k),
+                                      render::enlarge(render::side_by_side(errors, 2), k)};
+      for (const auto& spec : insets) {
+        int x0 = 0, y0 = 0, size = 0;
+        char c1 = 0, c2 = 0;
+        std::istringstream in(spec);
+        if (!(in >> x0 >> c1 >> y0 >> c2 >> size) || c1 != ',' || c2 != ',' || size <= 0 ||
+            x0 < 0 || y0 < 0 || x0 + size > width || y0 + size > width)
+          throw std::invalid_argument("--inset wants x,y,size inside the image: " + spec);
+        std::vector<render::image> crops;
+        for (const auto& img : last) {
+          render::image crop(size, size);
+          for (int y = 0; y < size; ++y)
+            for (int x = 0; x < size; ++x) crop.at(x, y) = img.at(x0 + x, y0 + y);
+          // as wide as one render at its scale
+          crops.push_back(render::enlarge(crop, std::max(1, width * k / size)));
+        }
+        rows.push_back(render::side_by_side(crops, 2 * k));
+      }
+      render::write_png(render::stacked(rows, 2 * k), png, exposure);
     }
   } catch (const std::exception& e) {
     std::fprintf(stderr, "smc-equal-time: %s\n", e.what());

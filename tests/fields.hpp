@@ -7,6 +7,8 @@
 #include <glm/geometric.hpp>
 
 #include <cmath>
+#include <cstdint>
+#include <vector>
 
 namespace smc_test {
 
@@ -45,6 +47,20 @@ glm::dvec3 exact_integral(field_kind f, const Phase& phase, const glm::vec3& wo,
       sum += glm::dvec3(field(f, w)) * double(phase.eval(wo, w));
     }
   return sum * (4.0 * 3.14159265358979323846 / (double(ns) * double(nt)));
+}
+
+// A directional density integrated per bin of an (s, t) histogram on a 4 × 4 sub-grid of each
+// bin (for χ² tests of sample() against pdf()): the expected probability of each bin.
+template <typename Pdf>
+std::vector<double> direction_histogram(Pdf&& pdf, smc::grid_shape bins) {
+  std::vector<double> p(bins.cells(), 0.0);
+  for (std::uint32_t b = 0; b < bins.cells(); ++b)
+    for (int k = 0; k < 16; ++k) {
+      const glm::vec2 st = smc::sample_cell_st(
+          b, bins, {(float(k % 4) + 0.5f) / 4.0f, (float(k / 4) + 0.5f) / 4.0f});
+      p[b] += double(pdf(smc::st_to_direction(st))) * bins.cell_solid_angle() / 16.0;
+    }
+  return p;
 }
 
 }  // namespace smc_test

@@ -309,16 +309,10 @@ TEST_CASE("a vertex view's pdf(w) is the density its sample() draws with (chi2)"
     observed[cell_of_direction(s.direction, bins)] += 1.0;
     mismatch += !(std::abs(view.pdf(s.direction) - s.pdf) <= 1e-4f * s.pdf);
   }
-  // the mixture's density integrated per bin on a 4 × 4 sub-grid (the HG part is smooth)
+  // the mixture's density integrated per bin (the HG or lobe part is smooth)
+  expected = smc_test::direction_histogram([&](const glm::vec3& w) { return view.pdf(w); }, bins);
   double total = 0.0;
-  for (std::uint32_t b = 0; b < bins.cells(); ++b) {
-    for (int k = 0; k < 16; ++k) {
-      const glm::vec2 st =
-          sample_cell_st(b, bins, {(float(k % 4) + 0.5f) / 4.0f, (float(k / 4) + 0.5f) / 4.0f});
-      expected[b] += double(view.pdf(st_to_direction(st))) * bins.cell_solid_angle() / 16.0;
-    }
-    total += expected[b];
-  }
+  for (double e : expected) total += e;
   CHECK(std::abs(total - 1.0) <= 2e-3);
   for (auto& e : expected) e *= samples / total;
   const auto res = smc_test::chi2_test(observed, expected);

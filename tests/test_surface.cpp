@@ -123,15 +123,10 @@ TEST_CASE("a surface view's pdf(w) is the density its sample() draws with, and g
     mismatch += !(std::abs(view.pdf(s.direction()) - s.pdf) <= 1e-4f * s.pdf);
     ratio.add(glm::dot(glm::dvec3(s.g) / double(s.pdf) - glm::dvec3(G), kChannelWeights));
   }
+  // the mixture's density integrated per bin (the HG or lobe part is smooth)
+  expected = smc_test::direction_histogram([&](const glm::vec3& w) { return view.pdf(w); }, bins);
   double total = 0.0;
-  for (std::uint32_t b = 0; b < bins.cells(); ++b) {
-    for (int k = 0; k < 16; ++k) {
-      const glm::vec2 st =
-          sample_cell_st(b, bins, {(float(k % 4) + 0.5f) / 4.0f, (float(k / 4) + 0.5f) / 4.0f});
-      expected[b] += double(view.pdf(st_to_direction(st))) * bins.cell_solid_angle() / 16.0;
-    }
-    total += expected[b];
-  }
+  for (double e : expected) total += e;
   CHECK(std::abs(total - 1.0) <= 2e-3);
   for (auto& e : expected) e *= samples / total;
   const auto res = smc_test::chi2_test(observed, expected);
@@ -146,7 +141,8 @@ TEST_CASE("a surface view's pdf(w) is the density its sample() draws with, and g
 TEST_CASE("a leaf too fine for the surface table uses no control variate, unbiased", "[surface]") {
   radiance_cache<glm::vec3> cache(test_config());
   const surface_estimator<is1_cv2> est(cache, 0.3f, /*max_cv_cells=*/0);
-  const auto v = est.view(glm::vec3(0.0f), kWo, surface_lobe{kNormal});
+  const surface_lobe lobe{kNormal};
+  const auto v = est.view(glm::vec3(0.0f), kWo, lobe);
   const glm::vec3 G = est.integral(v);
   CHECK(G == glm::vec3(0.0f));
   pcg32 rng(4, 4);

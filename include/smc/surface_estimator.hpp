@@ -123,6 +123,7 @@ class surface_estimator : public detail::recording_estimator<surface_estimator<S
   view_type view(const glm::vec3& x, const glm::vec3& wo, const surface_lobe& lobe) const {
     return view_type(cache_->view(x), lobe, wo, eps_);
   }
+  view_type view(const glm::vec3&, const glm::vec3&, surface_lobe&&) const = delete;  // dangles
 
   // G of the vertex (0 without a control variate): O(N) in the leaf's cells.
   Spectrum integral(const view_type& v) const {
