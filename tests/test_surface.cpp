@@ -39,9 +39,10 @@ glm::vec3 next3(pcg32& rng) {
 // n surface estimates (ρ = 1) near x, the cache learning from them; L noisy with unit mean.
 template <typename Strategy>
 smc_test::batch_stat run_surface(field_kind f, int n, std::uint64_t seed, float defensive,
-                                 const glm::dvec3& exact, double* variance = nullptr) {
+                                 const glm::dvec3& exact, double* variance = nullptr,
+                                 std::uint32_t max_cv_cells = 512) {
   radiance_cache<glm::vec3> cache(test_config());
-  const surface_estimator<Strategy> est(cache, defensive);
+  const surface_estimator<Strategy> est(cache, defensive, max_cv_cells);
   immediate_recorder<> rec(cache);
   const surface_lobe lobe{kNormal};
   pcg32 rng(seed, 21);
@@ -139,13 +140,25 @@ TEST_CASE("a surface view's pdf(w) is the density its sample() draws with, and g
 }
 
 TEST_CASE("a leaf too fine for the surface table uses no control variate, unbiased", "[surface]") {
+  // at most 4 cells tabulated: the learned leaves (8 cells and more) get G = g = 0
   radiance_cache<glm::vec3> cache(test_config());
-  const surface_estimator<is1_cv2> est(cache, 0.3f, /*max_cv_cells=*/0);
+  const surface_estimator<is1_cv2> est(cache, 0.3f, /*max_cv_cells=*/4);
+  immediate_recorder<> rec(cache);
   const surface_lobe lobe{kNormal};
-  const auto v = est.view(glm::vec3(0.0f), kWo, lobe);
-  const glm::vec3 G = est.integral(v);
-  CHECK(G == glm::vec3(0.0f));
   pcg32 rng(4, 4);
-  const auto s = est.begin(glm::vec3(0.0f), v, G, next3(rng));
+  for (int i = 0; i < 20000; ++i) {
+    const glm::vec3 x = near_point(rng, glm::vec3(0.2f, -0.3f, 0.1f), 0.1f);
+    const auto v = est.view(x, kWo, lobe);
+    const auto s = est.begin(x, v, est.integral(v), next3(rng));
+    if (s.traced()) est.record(s, smc_test::field(field_kind::smooth, s.direction()), rec);
+  }
+  const auto v = est.view(glm::vec3(0.2f, -0.3f, 0.1f), kWo, lobe);
+  REQUIRE(v.leaf().shape().cells() > 4);
+  CHECK(est.integral(v) == glm::vec3(0.0f));
+  const auto s = est.begin(glm::vec3(0.2f, -0.3f, 0.1f), v, glm::vec3(0.0f), next3(rng));
   CHECK(s.g == glm::vec3(0.0f));
+  const glm::dvec3 exact = smc_test::exact_integral(field_kind::smooth, cosine_lobe{kNormal}, kWo);
+  const auto stat = run_surface<is1_cv2>(field_kind::smooth, 100000, 77, 0.3f, exact, nullptr, 4);
+  INFO("bias " << stat.mean() << " se " << stat.standard_error());
+  CHECK(std::abs(stat.mean()) <= smc_test::batch_stat::z_threshold * stat.standard_error());
 }

@@ -2,6 +2,7 @@
 
 #include <embree3/rtcore.h>
 #include <glm/geometric.hpp>
+#include <smc/phase.hpp>
 
 #include <algorithm>
 #include <cmath>
@@ -11,7 +12,7 @@
 namespace render {
 
 namespace {
-constexpr float kPi = 3.14159265358979f;
+constexpr float kPi = smc::pi;
 float luminance(const glm::vec3& c) { return (c.x + c.y + c.z) / 3.0f; }
 }  // namespace
 
@@ -87,27 +88,33 @@ void geometry::add_triangles(const std::vector<glm::vec3>& positions,
 
 void geometry::add_mesh(const std::vector<glm::vec3>& positions,
                         const std::vector<glm::uvec3>& triangles, std::uint32_t m) {
+  if (m < materials_.size() && materials_[m].emits())
+    throw std::invalid_argument(
+        "mesh: emitting meshes are not supported (next-event estimation could not sample "
+        "them); use quads or spheres as lights");
   add_triangles(positions, triangles, m, -1);
 }
 
 void geometry::add_quad(const glm::vec3& corner, const glm::vec3& e0, const glm::vec3& e1,
                         std::uint32_t m) {
+  if (committed_) throw std::logic_error("geometry: shapes added after commit()");
   if (m >= materials_.size()) throw std::invalid_argument("quad: unknown material");
   const float area = glm::length(glm::cross(e0, e1));
-  if (!(area > 0.0f) || !std::isfinite(area))
+  if (!(area > 0.0f) || !std::isfinite(area) || !std::isfinite(corner.x + corner.y + corner.z))
     throw std::invalid_argument("quad: its edges must span a non-empty, finite parallelogram");
-  std::int32_t light = -1;
-  if (materials_[m].emits())
-    light = add_emitter({emitter::kind::quad, corner, e0, e1, materials_[m].emission, area, 0.0f});
+  // the triangles first: the emitter is registered only once its shape exists
+  const bool emits = materials_[m].emits();
   add_triangles({corner, corner + e0, corner + e0 + e1, corner + e1}, {{0, 1, 2}, {0, 2, 3}}, m,
-                light);
+                emits ? std::int32_t(lights_.size()) : -1);
+  if (emits) add_emitter({emitter::kind::quad, corner, e0, e1, materials_[m].emission, area, 0.0f});
 }
 
 void geometry::add_sphere(const glm::vec3& centre, float radius, std::uint32_t m) {
   if (committed_) throw std::logic_error("geometry: shapes added after commit()");
   if (m >= materials_.size()) throw std::invalid_argument("sphere: unknown material");
-  if (!(radius > 0.0f) || !std::isfinite(radius) || !std::isfinite(centre.x + centre.y + centre.z))
-    throw std::invalid_argument("sphere: needs a finite centre and a radius > 0");
+  if (!(radius > 0.0f) || !std::isfinite(4.0f * kPi * radius * radius) ||
+      !std::isfinite(centre.x + centre.y + centre.z))
+    throw std::invalid_argument("sphere: needs a finite centre and a radius > 0 of finite area");
   std::int32_t light = -1;
   if (materials_[m].emits())
     light =
@@ -200,9 +207,7 @@ light_sample geometry::sample_light(const glm::vec3& u) const {
     ls.position = e.a + u.y * e.b + u.z * e.c;
     ls.normal = glm::normalize(glm::cross(e.b, e.c));
   } else {
-    const float z = 1.0f - 2.0f * u.y, r = std::sqrt(std::max(0.0f, 1.0f - z * z));
-    const float phi = 2.0f * kPi * u.z;
-    ls.normal = {r * std::cos(phi), r * std::sin(phi), z};
+    ls.normal = smc::sample_uniform_sphere({u.y, u.z});  // uniform in area on the sphere
     ls.position = e.a + e.b.x * ls.normal;
   }
   ls.emission = e.emission;

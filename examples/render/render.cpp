@@ -12,6 +12,7 @@
 
 #include <CLI/CLI.hpp>
 
+#include <cmath>
 #include <cstdio>
 #include <exception>
 
@@ -130,6 +131,9 @@ int main(int argc, char** argv) {
     opt.cache.max_depth = max_depth;
     opt.cache.max_directional_depth = max_dir_depth;
     opt.cache.memory_budget = std::size_t(budget_mb * 1024.0 * 1024.0);
+    if (!output_stderr.empty() && strategy != "mc" && strategy != "is0_cv0")
+      throw std::invalid_argument(
+          "--output-stderr: per-pixel errors need independent samples (strategy mc)");
     render::render_session session(scene, opt);
     if (!load_cache.empty()) session.load_cache(load_cache);
     render::progress_bar bar(std::string(estimator) + " " + strategy, !quiet);
@@ -142,19 +146,28 @@ int main(int argc, char** argv) {
     bar.finish();
     const render::image img = session.mean();
     if (!output.empty()) render::write_pfm(img, output);
-    if (!output_stderr.empty()) {
-      if (session.uses_cache())
-        throw std::invalid_argument(
-            "--output-stderr: per-pixel errors need independent samples (strategy mc)");
-      render::write_pfm(session.standard_error(), output_stderr);
-    }
+    if (!output_stderr.empty()) render::write_pfm(session.standard_error(), output_stderr);
     if (!save_cache.empty()) session.save_cache(save_cache);
     if (!png.empty()) render::write_png(img, png);
 
+    {
+      // the image mean and its standard error from the passes' means (martingale differences
+      // around the true mean, also while the cache learns: render_session::pass_means)
+      const auto& pm = session.pass_means();
+      double m = 0.0, v = 0.0;
+      for (double x : pm) m += x / double(pm.size());
+      for (double x : pm) v += (x - m) * (x - m);
+      const double n = double(pm.size());
+      std::printf("image mean %.6f +- %.2e (standard error over %zu passes)\n", m,
+                  n > 1.0 ? std::sqrt(v / (n * (n - 1.0))) : 0.0, pm.size());
+    }
     if (!reference.empty()) {
       const render::reference ref = render::load_reference(reference);
-      std::printf("RMSE %.4e against %s (reference noise %.2e removed)\n", ref.rmse(img),
-                  reference.c_str(), std::sqrt(ref.noise_mse));
+      double ref_mean = 0.0;
+      for (const auto& p : ref.mean.pixels)
+        ref_mean += double(p.x + p.y + p.z) / (3.0 * double(ref.mean.pixels.size()));
+      std::printf("RMSE %.4e against %s (reference noise %.2e removed); its mean %.6f\n",
+                  ref.rmse(img), reference.c_str(), std::sqrt(ref.noise_mse), ref_mean);
     }
     const auto& st = session.stats();
     const double secs = session.seconds();

@@ -1,5 +1,5 @@
-// A scene of the reference renderer (docs/scenes.md): a box of homogeneous medium (σ_t,
-// albedo α, isotropic or Henyey-Greenstein), optional surfaces and emitters (geometry.hpp),
+// A scene of the reference renderer (docs/scenes.md): a box of homogeneous isotropic medium
+// (σ_t, albedo α), optional surfaces and emitters (geometry.hpp),
 // a gradient background at infinity and a pinhole camera. The default-constructed world is the
 // `testbed` (the paper's §5 test-bed, made exact): the box [-1, 1]^3, σ_t = 3, albedo α, lit by
 // the gradient background, seen from (0, 0, 4) down -z with a 40° vertical FOV, no surfaces.
@@ -9,6 +9,7 @@
 #include "geometry.hpp"
 #include "ray.hpp"
 
+#include <smc/direction.hpp>
 #include <smc/octree.hpp>
 
 #include <glm/geometric.hpp>
@@ -85,14 +86,14 @@ struct camera {
   int width = 64, height = 64;
   glm::vec3 eye{0.0f, 0.0f, 4.0f};
   glm::vec3 right{1.0f, 0.0f, 0.0f}, up{0.0f, 1.0f, 0.0f}, forward{0.0f, 0.0f, -1.0f};
-  float tan_half_fov = std::tan(20.0f * 3.14159265358979f / 180.0f);
+  float tan_half_fov = std::tan(20.0f * smc::pi / 180.0f);
 
   camera() = default;
   camera(const view& v, int w, int h)
       : width(w),
         height(h),
         eye(v.eye),
-        tan_half_fov(std::tan(0.5f * v.fov_degrees * 3.14159265358979f / 180.0f)) {
+        tan_half_fov(std::tan(0.5f * v.fov_degrees * smc::pi / 180.0f)) {
     forward = glm::normalize(v.look_at - v.eye);
     right = glm::normalize(glm::cross(forward, v.up));
     up = glm::cross(right, forward);

@@ -4,10 +4,12 @@
 #include <nlohmann/json.hpp>
 
 #include <glm/geometric.hpp>
+#include <smc/direction.hpp>
 
 #include <cmath>
 #include <cstdlib>
 #include <fstream>
+#include <limits>
 #include <map>
 #include <set>
 #include <sstream>
@@ -47,9 +49,7 @@ class reader {
   float number(const char* key) const {
     const json& v = at(key);
     if (!v.is_number()) fail(std::string(key) + " must be a number");
-    const float f = v.get<float>();
-    if (!std::isfinite(f)) fail(std::string(key) + " must be finite");
-    return f;
+    return to_float(v.get<double>(), key);
   }
   float number(const char* key, float fallback) const { return has(key) ? number(key) : fallback; }
   glm::vec3 vec3(const char* key) const {
@@ -58,8 +58,7 @@ class reader {
     glm::vec3 r;
     for (int i = 0; i < 3; ++i) {
       if (!v[std::size_t(i)].is_number()) fail(std::string(key) + " must be an array of 3 numbers");
-      r[i] = v[std::size_t(i)].get<float>();
-      if (!std::isfinite(r[i])) fail(std::string(key) + " must be finite");
+      r[i] = to_float(v[std::size_t(i)].get<double>(), key);
     }
     return r;
   }
@@ -72,6 +71,12 @@ class reader {
     return v.get<std::string>();
   }
   [[noreturn]] void fail(const std::string& what) const { throw bad_scene(path_ + ": " + what); }
+  // A JSON number as a float: finite and within float's range (a cast outside it is UB).
+  float to_float(double d, const char* key) const {
+    if (!(std::abs(d) <= double(std::numeric_limits<float>::max())))
+      fail(std::string(key) + " must be finite (within float range)");
+    return float(d);
+  }
   const json& value() const { return j_; }
   const std::string& path() const { return path_; }
 
@@ -108,7 +113,7 @@ void read_obj(const std::string& path, std::vector<glm::vec3>& positions,
 }
 
 glm::vec3 rotate_y(const glm::vec3& p, float degrees) {
-  const float a = degrees * 3.14159265358979f / 180.0f, c = std::cos(a), s = std::sin(a);
+  const float a = degrees * smc::pi / 180.0f, c = std::cos(a), s = std::sin(a);
   return {c * p.x + s * p.z, p.y, -s * p.x + c * p.z};
 }
 
