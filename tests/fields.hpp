@@ -4,6 +4,8 @@
 
 #include "smc/phase.hpp"
 
+#include "statistics.hpp"
+
 #include <glm/geometric.hpp>
 
 #include <cmath>
@@ -61,6 +63,20 @@ std::vector<double> direction_histogram(Pdf&& pdf, smc::grid_shape bins) {
       p[b] += double(pdf(smc::st_to_direction(st))) * bins.cell_solid_angle() / 16.0;
     }
   return p;
+}
+
+// Pearson's χ² of the bin counts of n sampled directions against the density integrated per
+// bin (direction_histogram); total receives that integral (1 up to the quadrature's error).
+template <typename Pdf>
+chi2_result direction_chi2(const std::vector<double>& observed, Pdf&& pdf, smc::grid_shape bins,
+                           double& total) {
+  std::vector<double> expected = direction_histogram(pdf, bins);
+  double n = 0.0;
+  total = 0.0;
+  for (double e : expected) total += e;
+  for (double o : observed) n += o;
+  for (auto& e : expected) e *= n / total;
+  return chi2_test(observed, expected);
 }
 
 }  // namespace smc_test

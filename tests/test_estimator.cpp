@@ -301,7 +301,7 @@ TEST_CASE("a vertex view's pdf(w) is the density its sample() draws with (chi2)"
   const auto view = est.view(x, wo, hg);
   REQUIRE_FALSE(view.leaf().uniform());
   const grid_shape bins{128, 64};
-  std::vector<double> observed(bins.cells(), 0.0), expected(bins.cells(), 0.0);
+  std::vector<double> observed(bins.cells(), 0.0);
   const int samples = 1000000;
   std::uint64_t mismatch = 0;
   for (int i = 0; i < samples; ++i) {
@@ -310,12 +310,10 @@ TEST_CASE("a vertex view's pdf(w) is the density its sample() draws with (chi2)"
     mismatch += !(std::abs(view.pdf(s.direction) - s.pdf) <= 1e-4f * s.pdf);
   }
   // the mixture's density integrated per bin (the HG or lobe part is smooth)
-  expected = smc_test::direction_histogram([&](const glm::vec3& w) { return view.pdf(w); }, bins);
   double total = 0.0;
-  for (double e : expected) total += e;
+  const auto res = smc_test::direction_chi2(
+      observed, [&](const glm::vec3& w) { return view.pdf(w); }, bins, total);
   CHECK(std::abs(total - 1.0) <= 2e-3);
-  for (auto& e : expected) e *= samples / total;
-  const auto res = smc_test::chi2_test(observed, expected);
   INFO("chi2 " << res.statistic << " dof " << res.dof << " pdf mismatches " << mismatch);
   CHECK(res.p_value >= smc_test::test_alpha);
   CHECK(double(mismatch) <= 1e-4 * samples);

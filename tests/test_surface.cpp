@@ -114,7 +114,7 @@ TEST_CASE("a surface view's pdf(w) is the density its sample() draws with, and g
   REQUIRE_FALSE(view.leaf().uniform());
   const glm::vec3 G = est.integral(view);
   const grid_shape bins{128, 64};
-  std::vector<double> observed(bins.cells(), 0.0), expected(bins.cells(), 0.0);
+  std::vector<double> observed(bins.cells(), 0.0);
   const int samples = 1000000;
   std::uint64_t mismatch = 0;
   smc_test::batch_stat ratio(samples);  // g/p - G, per channel-weighted sum
@@ -125,12 +125,10 @@ TEST_CASE("a surface view's pdf(w) is the density its sample() draws with, and g
     ratio.add(glm::dot(glm::dvec3(s.g) / double(s.pdf) - glm::dvec3(G), kChannelWeights));
   }
   // the mixture's density integrated per bin (the HG or lobe part is smooth)
-  expected = smc_test::direction_histogram([&](const glm::vec3& w) { return view.pdf(w); }, bins);
   double total = 0.0;
-  for (double e : expected) total += e;
+  const auto res = smc_test::direction_chi2(
+      observed, [&](const glm::vec3& w) { return view.pdf(w); }, bins, total);
   CHECK(std::abs(total - 1.0) <= 2e-3);
-  for (auto& e : expected) e *= samples / total;
-  const auto res = smc_test::chi2_test(observed, expected);
   INFO("chi2 " << res.statistic << " dof " << res.dof << " pdf mismatches " << mismatch
                << "; E[g/p] - G = " << ratio.mean() << " se " << ratio.standard_error());
   CHECK(res.p_value >= smc_test::test_alpha);
