@@ -14,7 +14,36 @@ namespace render {
 namespace {
 constexpr float kPi = smc::pi;
 float luminance(const glm::vec3& c) { return (c.x + c.y + c.z) / 3.0f; }
+
+RTCRay to_embree(const ray& r, float t_max) {
+  RTCRay e;
+  e.org_x = r.o.x;
+  e.org_y = r.o.y;
+  e.org_z = r.o.z;
+  e.dir_x = r.d.x;
+  e.dir_y = r.d.y;
+  e.dir_z = r.d.z;
+  e.tnear = 0.0f;
+  e.tfar = t_max;
+  e.time = 0.0f;
+  e.mask = ~0u;
+  e.id = 0;
+  e.flags = 0;
+  return e;
+}
 }  // namespace
+
+// The nearest t > 0 where r meets the sphere, or +inf: |o + t d - c|² = R² with d unit gives
+// t = -b ± sqrt(b² - (|oc|² - R²)).
+float geometry::sphere_hit(const sphere& s, const ray& r) {
+  const glm::vec3 oc = r.o - s.centre;
+  const float b = glm::dot(oc, r.d);
+  const float disc = b * b - (glm::dot(oc, oc) - s.radius * s.radius);
+  if (!(disc >= 0.0f)) return std::numeric_limits<float>::infinity();
+  const float root = std::sqrt(disc);
+  const float t = -b - root > 0.0f ? -b - root : -b + root;
+  return t > 0.0f ? t : std::numeric_limits<float>::infinity();
+}
 
 struct geometry::embree_state {
   RTCDevice device = nullptr;
@@ -144,18 +173,7 @@ bool geometry::intersect(const ray& r, float t_max, surface_hit& hit) const {
     RTCIntersectContext ctx;
     rtcInitIntersectContext(&ctx);
     RTCRayHit rh;
-    rh.ray.org_x = r.o.x;
-    rh.ray.org_y = r.o.y;
-    rh.ray.org_z = r.o.z;
-    rh.ray.dir_x = r.d.x;
-    rh.ray.dir_y = r.d.y;
-    rh.ray.dir_z = r.d.z;
-    rh.ray.tnear = 0.0f;
-    rh.ray.tfar = t_max;
-    rh.ray.time = 0.0f;
-    rh.ray.mask = ~0u;
-    rh.ray.id = 0;
-    rh.ray.flags = 0;
+    rh.ray = to_embree(r, t_max);
     rh.hit.geomID = RTC_INVALID_GEOMETRY_ID;
     rh.hit.instID[0] = RTC_INVALID_GEOMETRY_ID;
     rtcIntersect1(embree_->scene, &ctx, &rh);
@@ -170,16 +188,8 @@ bool geometry::intersect(const ray& r, float t_max, surface_hit& hit) const {
     }
   }
   for (const sphere& s : spheres_) {
-    // |o + t d - c|² = R², d unit: t = -b ± sqrt(b² - (|oc|² - R²))
-    const glm::vec3 oc = r.o - s.centre;
-    const float b = glm::dot(oc, r.d);
-    const float c = glm::dot(oc, oc) - s.radius * s.radius;
-    const float disc = b * b - c;
-    if (!(disc >= 0.0f)) continue;
-    const float root = std::sqrt(disc);
-    float t = -b - root;
-    if (!(t > 0.0f)) t = -b + root;
-    if (!(t > 0.0f) || !(t < best)) continue;
+    const float t = sphere_hit(s, r);
+    if (!(t < best)) continue;
     best = t;
     hit.t = t;
     hit.normal = glm::normalize(r.o + t * r.d - s.centre);
@@ -192,8 +202,15 @@ bool geometry::intersect(const ray& r, float t_max, surface_hit& hit) const {
 }
 
 bool geometry::unoccluded(const ray& r, float t_max) const {
-  surface_hit h;
-  return !intersect(r, t_max, h);
+  // any hit ends the query (Embree's occlusion test), not the closest one
+  for (const sphere& s : spheres_)
+    if (sphere_hit(s, r) < t_max) return false;
+  if (triangles_ == 0) return true;
+  RTCIntersectContext ctx;
+  rtcInitIntersectContext(&ctx);
+  RTCRay e = to_embree(r, t_max);
+  rtcOccluded1(embree_->scene, &ctx, &e);
+  return e.tfar >= 0.0f;  // Embree sets tfar to -inf on a hit
 }
 
 light_sample geometry::sample_light(const glm::vec3& u) const {

@@ -94,6 +94,7 @@ class geometry {
     float area;
     float cdf;  // the light choice: CDF over lights ∝ power
   };
+  static float sphere_hit(const sphere& s, const ray& r);
   std::int32_t add_emitter(const emitter& e);
   void add_triangles(const std::vector<glm::vec3>& positions,
                      const std::vector<glm::uvec3>& triangles, std::uint32_t material,

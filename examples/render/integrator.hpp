@@ -381,20 +381,23 @@ class integrator {
                         : seg.base(glm::vec3(0.0f)));
     if (bounce >= settings_.max_bounces) return result;
     for (std::uint32_t j = 0; j < seg.continuations; ++j) {
-      const auto c = est.scatter(seg, j, phase_, next3(rng));
-      note(st, c.scatter);
+      // one leaf lookup for the continuation and its light sample's MIS weight
       glm::vec3 direct(0.0f);
-      if (nee_) {
-        const glm::vec3 wo = -r.d;
-        if constexpr (Strategy::uses_cache) {
-          const auto v = est.inscatter().view(c.position(), wo, phase_);
+      typename smc::ray_estimator<Strategy>::continuation c;
+      if constexpr (Strategy::uses_cache) {
+        const auto v = est.view(seg, j, phase_);
+        c = est.scatter(seg, j, v, next3(rng));
+        if (nee_)
           direct = next_event(
-              c.position(), wo, phase_, [&](const glm::vec3& w) { return v.pdf(w); }, rng);
-        } else {
+              c.position(), -r.d, phase_, [&](const glm::vec3& w) { return v.pdf(w); }, rng);
+      } else {
+        c = est.scatter(seg, j, phase_, next3(rng));
+        if (nee_)
           direct = next_event(
-              c.position(), wo, phase_, [&](const glm::vec3& w) { return phase_.pdf(wo, w); }, rng);
-        }
+              c.position(), -r.d, phase_, [&](const glm::vec3& w) { return phase_.pdf(-r.d, w); },
+              rng);
       }
+      note(st, c.scatter);
       const glm::vec3 L = ray_cv({c.position(), c.direction()}, rng, rec, st, bounce + 1,
                                  beta * c.weight(), guide, c.scatter.pdf);
       result += est.finish(c, L, rec) + direct * c.factor;

@@ -200,14 +200,24 @@ class ray_estimator {
       return {inscatter_.begin(seg.position[j], -seg.direction, phase, u), seg.g_prime[j],
               seg.continuation_weight()};
     } else {
-      // immediate learning may have refined the leaf since begin(): then locate again
-      const auto& snap = cache_->snapshot();
-      const std::uint32_t n =
-          snap.is_leaf(seg.leaf[j]) ? seg.leaf[j] : snap.locate(seg.position[j]);
-      const vertex_view<Strategy, Spectrum, Phase> v(snap.view(n), phase, -seg.direction,
-                                                     inscatter_.defensive());
-      return {inscatter_.begin(seg.position[j], v, u), seg.g_prime[j], seg.continuation_weight()};
+      return scatter(seg, j, view(seg, j, phase), u);
     }
+  }
+  // The same in two steps (strategies with a cache): the vertex at x_j, located once, whose
+  // pdf(ω) a renderer can also weight a light sample with (MIS), then the sample from it.
+  template <typename Phase>
+  vertex_view<Strategy, Spectrum, Phase> view(const segment& seg, std::uint32_t j,
+                                              const Phase& phase) const {
+    assert(j < seg.continuations);
+    // immediate learning may have refined the leaf since begin(): then locate again
+    const auto& snap = cache_->snapshot();
+    const std::uint32_t n = snap.is_leaf(seg.leaf[j]) ? seg.leaf[j] : snap.locate(seg.position[j]);
+    return {snap.view(n), phase, -seg.direction, inscatter_.defensive()};
+  }
+  template <typename Phase>
+  continuation scatter(const segment& seg, std::uint32_t j,
+                       const vertex_view<Strategy, Spectrum, Phase>& v, const glm::vec3& u) const {
+    return {inscatter_.begin(seg.position[j], v, u), seg.g_prime[j], seg.continuation_weight()};
   }
 
   // Continuation j's share of the segment's estimate for the traced L, (W/s)(L̂_i - G'), and
