@@ -13,11 +13,10 @@
 //       --inset 40,60,24 --png figure4.png     (insets: x,y,size crops, magnified below)
 //
 // A configuration is "name: key=value ...", keys: strategy, estimator, knots, deep-knots,
-// level, step,
-// defensive, threshold, max-depth, dir-depth, splitting (roulette|efficiency), split
-// (roulette: expected continuations per unit of W at the camera segment), s-max, learning
-// (staged|immediate), stage-spp, nee (0|1), surface-defensive. Unset keys keep smc-render's
-// defaults.
+// level, step, defensive, threshold, max-depth, dir-depth, splitting (roulette|efficiency),
+// split (roulette: expected continuations per unit of W at the camera segment), s-max,
+// learning (staged|immediate), stage-spp, nee (0|1), surface-defensive, phase-aware (0|1).
+// Unset keys keep smc-render's defaults.
 #include "image.hpp"
 #include "progress.hpp"
 #include "renderer.hpp"
@@ -93,6 +92,9 @@ configuration parse(const std::string& text, const render::render_options& base)
     else if (k == "nee") {
       if (v != "0" && v != "1") throw std::invalid_argument("nee must be 0 or 1: " + v);
       o.integrator.nee = v == "1";
+    } else if (k == "phase-aware") {
+      if (v != "0" && v != "1") throw std::invalid_argument("phase-aware must be 0 or 1: " + v);
+      o.integrator.phase_aware = v == "1";
     } else if (k == "surface-defensive")
       o.integrator.surface_defensive = std::stof(v);
     else
@@ -115,7 +117,7 @@ int main(int argc, char** argv) {
   float exposure = 1.0f;
   std::string reference, csv_path, png;
   double seconds = 20.0;
-  float albedo = 0.8f;
+  float albedo = 0.8f, anisotropy = 0.0f;
   int threads = 2, repeat = 1, width = 64;
   std::uint64_t seed = 1;
   app.add_option("--config", configs, "name: key=value ... (the first is the baseline)")
@@ -127,6 +129,8 @@ int main(int argc, char** argv) {
   app.add_option("--scene", scene_name, "testbed | two-lights | a scene file (.json)");
   auto* albedo_opt =
       app.add_option("--albedo", albedo, "(default: the scene's)")->check(CLI::Range(0.0f, 1.0f));
+  auto* anisotropy_opt = app.add_option("--anisotropy", anisotropy, "HG g (default: the scene's)")
+                             ->check(CLI::Range(-0.99f, 0.99f));
   app.add_option("--inset", insets, "x,y,size: a square crop shown magnified below the renders");
   app.add_option("--exposure", exposure, "PNG exposure")->check(CLI::PositiveNumber);
   app.add_option("--threads", threads)->check(CLI::Range(1, 256));
@@ -142,6 +146,7 @@ int main(int argc, char** argv) {
   try {
     render::world scene = render::load_scene(scene_name);
     if (scene_name == "testbed" || albedo_opt->count() > 0) scene.albedo = albedo;
+    if (anisotropy_opt->count() > 0) scene.anisotropy = anisotropy;
     const render::reference ref = render::load_reference(reference);
     render::render_options base;
     base.width = base.height = width;

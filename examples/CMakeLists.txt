@@ -12,8 +12,12 @@ add_test(NAME mis_nee_example COMMAND smc-mis-nee)
 # The reference integrator (examples/render): a library for the tests and the study, and the
 # smc-render program. From Debian: CLI11 (libcli11-dev), libpng (libpng-dev), Embree
 # (libembree-dev: the triangle BVH), nlohmann-json (nlohmann-json3-dev: scene files) and
-# tinyobjloader (libtinyobjloader-dev: meshes).
-add_library(smc_render_core STATIC render/image.cpp render/geometry.cpp render/scene_file.cpp)
+# tinyobjloader (libtinyobjloader-dev: meshes) and NanoVDB (libnanovdb-dev, header-only:
+# voxel densities).
+find_path(NANOVDB_INCLUDE_DIR nanovdb/NanoVDB.h REQUIRED)
+add_library(smc_render_core STATIC render/image.cpp render/geometry.cpp render/scene_file.cpp
+  render/medium.cpp)
+target_include_directories(smc_render_core SYSTEM PRIVATE ${NANOVDB_INCLUDE_DIR})
 target_include_directories(smc_render_core PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/render)
 target_link_libraries(smc_render_core PUBLIC smc::smc PNG::PNG Threads::Threads embree
   PRIVATE nlohmann_json::nlohmann_json tinyobjloader::tinyobjloader smc_warnings)

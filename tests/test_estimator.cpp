@@ -44,9 +44,10 @@ const glm::dvec3 kChannelWeights(1.0, 2.0, 3.0);  // a weighted sum also catches
 template <typename Strategy, typename Phase>
 batch_stat run_inscatter(field_kind f, const Phase& phase, const glm::vec3& wo, int n,
                          std::uint64_t seed, float defensive, const glm::dvec3& exact,
-                         float noise = 1.0f, bool fixed_point = false, int stage = 0) {
+                         float noise = 1.0f, bool fixed_point = false, int stage = 0,
+                         bool phase_aware = false) {
   radiance_cache<glm::vec3> cache(test_config());
-  const inscatter_estimator<Strategy> est(cache, defensive);
+  const inscatter_estimator<Strategy> est(cache, defensive, phase_aware);
   immediate_recorder<> rec(cache);
   std::vector<staged_recorder<glm::vec3>> staged(1);  // stage > 0: merge every `stage` estimates
   pcg32 rng(seed, 11);
@@ -68,15 +69,16 @@ template <typename Strategy>
 void check_inscatter_unbiased(std::uint64_t seed) {
   const glm::vec3 wo = glm::normalize(glm::vec3(0.2f, -0.6f, 0.5f));
   const isotropic_phase iso;
-  const henyey_greenstein fwd(0.3f), back(-0.3f);
+  const henyey_greenstein fwd(0.3f), back(-0.3f), strong(0.6f);
   for (field_kind f : {field_kind::smooth, field_kind::lobe, field_kind::hemisphere}) {
-    auto check = [&](const auto& phase, const char* phase_name, float defensive, int stage = 0) {
+    auto check = [&](const auto& phase, const char* phase_name, float defensive, int stage = 0,
+                     bool phase_aware = false) {
       const glm::dvec3 exact = smc_test::exact_integral(f, phase, wo);
       const auto stat = run_inscatter<Strategy>(f, phase, wo, 100000, seed++, defensive, exact,
-                                                1.0f, false, stage);
+                                                1.0f, false, stage, phase_aware);
       INFO(Strategy::name() << " " << smc_test::field_name(f) << " " << phase_name << " eps "
-                            << defensive << ": bias " << stat.mean() << " se "
-                            << stat.standard_error());
+                            << defensive << (phase_aware ? " phase-aware" : "") << ": bias "
+                            << stat.mean() << " se " << stat.standard_error());
       CHECK(std::abs(stat.mean()) <= kBatchZ * stat.standard_error());
     };
     check(iso, "isotropic", 0.0f);
@@ -84,6 +86,8 @@ void check_inscatter_unbiased(std::uint64_t seed) {
     check(back, "HG -0.3", 0.0f);
     if (Strategy::importance_sampling) check(fwd, "HG +0.3", 0.1f);
     check(fwd, "HG +0.3 staged (stages of 1000)", 0.0f, 1000);
+    check(strong, "HG +0.6", 0.1f, 0, true);
+    check(back, "HG -0.3", 0.0f, 1000, true);
   }
 }
 
@@ -131,6 +135,49 @@ TEMPLATE_TEST_CASE("ray-marching step estimates are unbiased for the discretised
       }
     }
   }
+}
+
+// The phase-aware control variate's g(ω) = c_k·Φ(ω_o, ω_k) has integral G: E[g/p] = G under
+// the view's own sampling (z), and it lowers the variance where g̃/4π ignores a strong phase.
+TEST_CASE("the phase-aware control variate is exact and helps at g = 0.6", "[estimator]") {
+  const henyey_greenstein hg(0.6f);
+  const glm::vec3 wo = glm::normalize(glm::vec3(0.2f, -0.6f, 0.5f));
+  const glm::dvec3 exact = smc_test::exact_integral(field_kind::smooth, hg, wo);
+  // learn at one point, then estimate there without recording: per-sample g/p against G
+  radiance_cache<glm::vec3> cache(test_config());
+  const inscatter_estimator<is1_cv2> aware(cache, 0.1f, true), plain(cache, 0.1f);
+  REQUIRE(aware.phase_aware());
+  REQUIRE_FALSE(plain.phase_aware());
+  immediate_recorder<> rec(cache);
+  pcg32 rng(77, 5);
+  const glm::vec3 x(0.1f, 0.2f, 0.3f);
+  for (int i = 0; i < 20000; ++i) {
+    const auto s = plain.begin(x, wo, hg, {rng.next_float(), rng.next_float(), rng.next_float()});
+    plain.finish(s, smc_test::field(field_kind::smooth, s.direction()), rec);
+  }
+  double sum = 0.0, sum2 = 0.0, G = 0.0;
+  double var_aware = 0.0, var_plain = 0.0, m_aware = 0.0;
+  const int n = 200000;
+  for (int i = 0; i < n; ++i) {
+    const glm::vec3 u{rng.next_float(), rng.next_float(), rng.next_float()};
+    const auto a = aware.begin(x, wo, hg, u), b = plain.begin(x, wo, hg, u);
+    const double w = double(a.g.y) / double(a.pdf);
+    sum += w;
+    sum2 += w * w;
+    G = double(a.G.y);
+    const glm::vec3 L = smc_test::field(field_kind::smooth, a.direction());
+    const double ea = double(aware.value(a, L).y) - exact.y,
+                 eb = double(plain.value(b, L).y) - exact.y;
+    m_aware += ea / n;
+    var_aware += ea * ea / n;
+    var_plain += eb * eb / n;
+  }
+  const double mean = sum / n, se = std::sqrt(std::max(sum2 / n - mean * mean, 1e-30) / n);
+  INFO("E[g/p] " << mean << " +- " << se << " G " << G);
+  CHECK(std::abs(mean - G) <= smc_test::z_threshold * se);
+  INFO("mse phase-aware " << var_aware << " plain " << var_plain);
+  CHECK(std::abs(m_aware) <= smc_test::z_threshold * std::sqrt(var_aware / n));
+  CHECK(var_aware < 0.2 * var_plain);  // measured 84x lower
 }
 
 TEST_CASE("negative deeper estimates are used as they are, and stay unbiased", "[estimator]") {

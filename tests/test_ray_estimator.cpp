@@ -63,29 +63,31 @@ radiance_cache_config config(const aabb& bounds) {
 }
 
 // n segment estimates along random rays through the unit box's neighbourhood, the cache
-// learning from the continuations' records (immediate), compared with the exact value.
-template <typename Strategy, typename Policy>
+// learning from the continuations' records (immediate), compared with the exact value. An
+// anisotropic phase needs one direction for all rays (`dir`: A depends on ω_o = -d).
+template <typename Strategy, typename Policy, typename Phase = isotropic_phase>
 batch_stat run(const medium& m, const aabb& cache_bounds, const ray_cv_config& rc, Policy policy,
-               int n, std::uint64_t seed, field_kind f = field_kind::smooth) {
+               int n, std::uint64_t seed, field_kind f = field_kind::smooth,
+               const Phase& phase = Phase{}, const glm::vec3* dir = nullptr) {
   radiance_cache<glm::vec3> cache(config(cache_bounds));
   const ray_estimator<Strategy> est(cache, rc);
   immediate_recorder<> rec(cache);
-  const isotropic_phase iso;
   const glm::dvec3 behind(0.3, 0.5, 0.7);
-  const glm::dvec3 A = smc_test::exact_integral(f, iso, {0, 0, 1});  // isotropic: any ω_o
+  const glm::dvec3 A = smc_test::exact_integral(f, phase, dir ? -*dir : glm::vec3(0, 0, 1));
   pcg32 rng(seed, 5);
   batch_stat stat(n);
   for (int i = 0; i < n; ++i) {
     // rays from a random point of a face of [-1.2, 1.2]^3 into the box
     const glm::vec3 o(-1.2f, 2.4f * rng.next_float() - 1.2f, 2.4f * rng.next_float() - 1.2f);
-    const glm::vec3 d = glm::normalize(
-        glm::vec3(1.0f, 0.6f * rng.next_float() - 0.3f, 0.6f * rng.next_float() - 0.3f));
+    const glm::vec3 d = dir ? *dir
+                            : glm::normalize(glm::vec3(1.0f, 0.6f * rng.next_float() - 0.3f,
+                                                       0.6f * rng.next_float() - 0.3f));
     const auto seg = est.begin(o, d, m.t0, m.pieces.data(), std::uint32_t(m.pieces.size()), policy,
-                               {rng.next_float(), rng.next_float()});
+                               {rng.next_float(), rng.next_float()}, phase);
     glm::dvec3 v(seg.base(glm::vec3(behind)));
     for (std::uint32_t j = 0; j < seg.continuations; ++j) {
       const auto c =
-          est.scatter(seg, j, iso, {rng.next_float(), rng.next_float(), rng.next_float()});
+          est.scatter(seg, j, phase, {rng.next_float(), rng.next_float(), rng.next_float()});
       // the traced radiance: the field at x_j scaled, with unit-mean noise (a deeper estimate)
       const glm::vec3 L = smc_test::field(f, c.direction()) * float(spatial(c.position())) *
                           (0.5f + rng.next_float());
@@ -127,6 +129,23 @@ TEMPLATE_TEST_CASE("ray estimates are unbiased for homogeneous and piecewise med
                             << " level " << rc.level);
       CHECK_UNBIASED((run<TestType>(m, box, rc, residual_roulette{}, 40000, seed++)));
     }
+  }
+}
+
+// The phase-aware control variates (in-scatter c_k·Φ(ω_o, ω_k), knots from phase-weighted leaf
+// integrals) with a strong forward phase: unbiased for every strategy.
+TEMPLATE_TEST_CASE("phase-aware ray estimates are unbiased at g = 0.6", "[ray_estimator]", is0_cv0,
+                   is0_cv2, is1_cv0, is1_cv1, is1_cv2) {
+  const aabb box{glm::vec3(-1.0f), glm::vec3(1.0f)};
+  const henyey_greenstein hg(0.6f);
+  const glm::vec3 d = glm::normalize(glm::vec3(1.0f, 0.15f, -0.1f));
+  std::uint64_t seed = 400;
+  for (const medium& m : {homogeneous(), pieces()}) {
+    ray_cv_config rc;
+    rc.phase_aware = true;
+    INFO(TestType::name() << " pieces " << m.pieces.size());
+    CHECK_UNBIASED(
+        (run<TestType>(m, box, rc, residual_roulette{}, 40000, seed++, field_kind::lobe, hg, &d)));
   }
 }
 

@@ -55,11 +55,12 @@ struct seed_study {
 };
 seed_study study(const world& scene, const char* strategy, estimator_kind kind, int runs, int spp,
                  std::uint64_t seed0, learning_mode learning = learning_mode::staged,
-                 bool nee = false) {
+                 bool nee = false, bool phase_aware = false) {
   std::vector<double> m;
   for (int r = 0; r < runs; ++r) {
     render_options o = small(strategy, kind, seed0 + std::uint64_t(r), 16, learning);
     o.integrator.nee = nee;
+    o.integrator.phase_aware = phase_aware;
     render_session s(scene, o);
     for (int i = 0; i < spp; ++i) s.run_pass();
     m.insert(m.end(), s.pass_means().begin(), s.pass_means().end());
@@ -309,6 +310,29 @@ TEST_CASE("two-lights: every estimator x strategy is unbiased against plain MC",
                                   << " ref " << ref.mean << " se " << se);
         CHECK(smc_test::student_t_two_sided(t, s.dof) >= smc_test::test_alpha);
       }
+}
+
+// The cloud (docs/scenes.md): voxel densities (delta tracking, ratio-tracked sun rays, voxel
+// runs for ray-cv, local steps for ray-march), HG g = 0.1 and the sun.
+TEST_CASE("cloud: every estimator x strategy is unbiased against plain MC", "[render]") {
+  const world scene = load_scene("cloud");
+  REQUIRE(scene.density);
+  const seed_study ref = study(scene, "mc", estimator_kind::free_flight, 8, 256, 5000);
+  auto check = [&](const char* strategy, estimator_kind kind, bool phase_aware) {
+    const seed_study s =
+        study(scene, strategy, kind, 4, 64, 6000, learning_mode::staged, false, phase_aware);
+    const double se = std::sqrt(s.se * s.se + ref.se * ref.se);
+    const double t = (s.mean - ref.mean) / se;
+    INFO(estimator_name(kind) << " " << strategy << (phase_aware ? " phase-aware" : "") << " mean "
+                              << s.mean << " ref " << ref.mean << " se " << se);
+    CHECK(smc_test::student_t_two_sided(t, s.dof) >= smc_test::test_alpha);
+  };
+  for (estimator_kind kind : kEstimators)
+    for (const char* strategy : kStrategies) check(strategy, kind, false);
+  for (const char* strategy : {"is0_cv2", "is1_cv2"}) {
+    check(strategy, estimator_kind::free_flight, true);
+    check(strategy, estimator_kind::ray_cv, true);
+  }
 }
 
 TEST_CASE("two-lights: next-event estimation lowers plain MC's error", "[render]") {

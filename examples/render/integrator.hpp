@@ -22,6 +22,11 @@
 // Next-event estimation (settings.nee) adds, at every medium and surface vertex, one light
 // sample weighted against the vertex's direction density by the balance heuristic; the
 // emission a traced direction then hits carries the complementary weight.
+// Voxel media (medium.hpp; method.md, "Heterogeneous media"): free flight by delta tracking,
+// shadow rays by ratio tracking, ray-march steps with the local σ, ray-cv on the exact voxel
+// runs. The sun (a directional light) is sampled at every vertex, like NEE, never hit. The
+// phase function is the scene's Henyey-Greenstein g (isotropic at 0); settings.phase_aware
+// switches the in-scatter and ray control variates to their phase-weighted forms.
 // Paths are cut after max_bounces scattering events (1000 by default: never reached in the
 // scenes, documented as the only approximation).
 #pragma once
@@ -36,8 +41,10 @@
 #include <algorithm>
 #include <cmath>
 #include <cstdint>
+#include <limits>
 #include <stdexcept>
 #include <string>
+#include <vector>
 
 namespace render {
 
@@ -78,6 +85,9 @@ struct integrator_settings {
   // surfaces: ε of the mixture (1 - ε)·p_cache + ε·p_cosine (bounds the weight by ρ/ε)
   float surface_defensive = 0.3f;
   bool nee = false;  // next-event estimation of the emitters, MIS (balance) with the tracing
+  // the in-scatter estimates' control variate c_k·Φ(ω_o, ω_k) (smc::inscatter_estimator): for
+  // anisotropic phase functions (method.md, "Anisotropy")
+  bool phase_aware = false;
   int max_bounces = 1000;
 };
 
@@ -123,7 +133,10 @@ class integrator {
         cache_(cache),
         settings_(s),
         nee_(s.nee && scene.has_surfaces() && scene.surfaces->light_count() > 0),
-        inscatter_(cache, s.defensive),
+        sun_(scene.has_sun()),
+        voxels_(scene.density.get()),
+        phase_(scene.anisotropy),
+        inscatter_(cache, s.defensive, s.phase_aware),
         surface_(cache, s.surface_defensive),
         step_(cache, s.defensive),
         ray_(cache, ray_config(s)),
@@ -135,6 +148,7 @@ class integrator {
   static smc::ray_cv_config ray_config(const integrator_settings& s, bool deep = false) {
     smc::ray_cv_config c;
     c.defensive = s.defensive;
+    c.phase_aware = s.phase_aware;
     const int knots = deep && s.deep_knots > 0 ? s.deep_knots : s.knots;
     c.control = knots > 0 ? smc::ray_cv_config::control_kind::knots
                           : smc::ray_cv_config::control_kind::octree;
@@ -178,12 +192,25 @@ class integrator {
     return e;
   }
 
-  float exp_sample(smc::pcg32& rng) const {
-    return -std::log1p(-rng.next_float()) / scene_.sigma_t;
+  // The free-flight distance along r from e.t0: analog in a homogeneous medium, delta tracking
+  // in a voxel one (+∞ or beyond e.t1: no collision before the medium ends).
+  float collision(const ray& r, const extent& e, smc::pcg32& rng) const {
+    if (voxels_) return voxels_->sample_collision(r, e.t0, e.t1, rng);
+    return e.t0 - std::log1p(-rng.next_float()) / scene_.sigma_t;
   }
   // Distance ∝ σ e^{-σ t} on [0, len], with 1 - e^{-σ len} = one_minus_t.
-  float truncated_exp_sample(smc::pcg32& rng, float one_minus_t) const {
-    return -std::log1p(-rng.next_float() * one_minus_t) / scene_.sigma_t;
+  static float truncated_exp_sample(smc::pcg32& rng, float one_minus_t, float sigma) {
+    return -std::log1p(-rng.next_float() * one_minus_t) / sigma;
+  }
+  // The pieces of constant σ of the medium segment [e.t0, e.t1] (ray_estimator's input); one
+  // buffer per thread, reused (no allocation once it has grown): begin() only reads it.
+  const std::vector<smc::medium_piece>& pieces(const ray& r, const extent& e) const {
+    thread_local std::vector<smc::medium_piece> buffer;
+    buffer.clear();
+    voxels_->for_each_run(r, e.t0, e.t1, [&](float, float b, float sigma) {
+      buffer.push_back({b, sigma, scene_.albedo});
+    });
+    return buffer;
   }
   template <typename S>
   static void note(path_stats& st, const S& s) {
@@ -192,12 +219,38 @@ class integrator {
   }
   static float max_component(const glm::vec3& v) { return std::max(v.x, std::max(v.y, v.z)); }
 
-  // e^{-σ_t · (length of r.o + [0, dist]·r.d inside the box)}.
-  float transmittance(const ray& r, float dist) const {
+  // The transmittance of r.o + [0, dist]·r.d: e^{-σ_t · (its length inside the box)}, or in a
+  // voxel medium its ratio-tracking estimate (unbiased).
+  float transmittance(const ray& r, float dist, smc::pcg32& rng) const {
     float t0, t1;
     if (!scene_.clip(r, t0, t1)) return 1.0f;
-    const float len = std::min(t1, dist) - t0;
-    return len > 0.0f ? std::exp(-scene_.sigma_t * len) : 1.0f;
+    t1 = std::min(t1, dist);
+    if (!(t1 > t0)) return 1.0f;
+    if (voxels_) return voxels_->ratio_transmittance(r, t0, t1, rng);
+    return std::exp(-scene_.sigma_t * (t1 - t0));
+  }
+
+  // The directional light at x for the lobe Φ(ω_o, ·): E·Φ(ω_o, ω_sun)·T toward it (a delta:
+  // only this technique finds it, no MIS).
+  template <typename Lobe>
+  glm::vec3 sun_event(const glm::vec3& x, const glm::vec3& wo, const Lobe& lobe,
+                      smc::pcg32& rng) const {
+    const glm::vec3& w = scene_.sun.direction;
+    const float f = lobe.eval(wo, w);
+    if (!(f > 0.0f)) return glm::vec3(0.0f);
+    const ray shadow{x, w};
+    const float inf = std::numeric_limits<float>::infinity();
+    if (scene_.has_surfaces() && !scene_.surfaces->unoccluded(shadow, inf)) return glm::vec3(0.0f);
+    return scene_.sun.radiance * (f * transmittance(shadow, inf, rng));
+  }
+  // Every light sample of a vertex: the emitters' (with NEE) and the sun's (if any).
+  template <typename Lobe, typename TracePdf>
+  glm::vec3 light_events(const glm::vec3& x, const glm::vec3& wo, const Lobe& lobe,
+                         TracePdf&& trace_pdf, smc::pcg32& rng) const {
+    glm::vec3 L(0.0f);
+    if (nee_) L += next_event(x, wo, lobe, trace_pdf, rng);
+    if (sun_) L += sun_event(x, wo, lobe, rng);
+    return L;
   }
 
   // Next-event estimation at x for the lobe Φ(ω_o, ·) (a phase function or a cosine lobe):
@@ -216,7 +269,7 @@ class integrator {
     const ray shadow{x, w};
     if (!scene_.surfaces->unoccluded(shadow, dist * (1.0f - 1e-4f))) return glm::vec3(0.0f);
     const float p_light = ls.pdf_area * dist2 / cos_l;
-    return ls.emission * (f * transmittance(shadow, dist) / (p_light + trace_pdf(w)));
+    return ls.emission * (f * transmittance(shadow, dist, rng) / (p_light + trace_pdf(w)));
   }
   // The tracing technique's balance weight for emission hit at the end of r, which a vertex
   // traced with density trace_pdf (0: a camera ray, or no NEE: weight 1).
@@ -249,10 +302,9 @@ class integrator {
       if (inside) {
         const smc::surface_lobe slobe{n};
         const auto v = surface_.view(x, -r.d, slobe);
-        if (nee_)
-          L += m.reflectance *
-               next_event(
-                   x, -r.d, slobe, [&](const glm::vec3& w) { return q * v.pdf(w); }, rng);
+        L += m.reflectance *
+             light_events(
+                 x, -r.d, slobe, [&](const glm::vec3& w) { return q * v.pdf(w); }, rng);
         // G always, the residual (f - g)/p with probability q (residual roulette)
         const glm::vec3 G = surface_.integral(v);
         if (!(rng.next_float() < q)) return L + m.reflectance * G;
@@ -266,10 +318,9 @@ class integrator {
         return L + m.reflectance * (G + (surface_.value(s, Li) - G) * (1.0f / q));
       }
     }
-    if (nee_)
-      L += m.reflectance *
-           next_event(
-               x, -r.d, lobe, [&](const glm::vec3& w) { return q * lobe.pdf(-r.d, w); }, rng);
+    L += m.reflectance *
+         light_events(
+             x, -r.d, lobe, [&](const glm::vec3& w) { return q * lobe.pdf(-r.d, w); }, rng);
     if (!(rng.next_float() < q)) return L;
     const glm::vec3 u = next3(rng);
     const smc::phase_sample ps = lobe.sample(-r.d, {u.y, u.z});
@@ -286,7 +337,7 @@ class integrator {
       return free_flight(child, rng, rec, st, bounce + 1, pdf);
     };
     if (!e.medium) return exit_radiance(r, e, 1.0f, trace_pdf, rng, rec, st, bounce, next);
-    const float t = e.t0 + exp_sample(rng);
+    const float t = collision(r, e, rng);
     if (!(t < e.t1)) return exit_radiance(r, e, 1.0f, trace_pdf, rng, rec, st, bounce, next);
     if (bounce >= settings_.max_bounces) return glm::vec3(0.0f);
     const glm::vec3 x = r.o + t * r.d;
@@ -295,14 +346,12 @@ class integrator {
     if constexpr (Strategy::uses_cache) {
       const auto v = inscatter_.view(x, -r.d, phase_);
       s = inscatter_.begin(x, v, next3(rng));
-      if (nee_)
-        direct = next_event(
-            x, -r.d, phase_, [&](const glm::vec3& w) { return v.pdf(w); }, rng);
+      direct = light_events(
+          x, -r.d, phase_, [&](const glm::vec3& w) { return v.pdf(w); }, rng);
     } else {
       s = inscatter_.begin(x, -r.d, phase_, next3(rng));
-      if (nee_)
-        direct = next_event(
-            x, -r.d, phase_, [&](const glm::vec3& w) { return phase_.pdf(-r.d, w); }, rng);
+      direct = light_events(
+          x, -r.d, phase_, [&](const glm::vec3& w) { return phase_.pdf(-r.d, w); }, rng);
     }
     note(st, s);
     const glm::vec3 L = free_flight({x, s.direction()}, rng, rec, st, bounce + 1, s.pdf);
@@ -328,21 +377,32 @@ class integrator {
   glm::vec3 march(const ray& r, const extent& e, float t, smc::pcg32& rng, Rec& rec, path_stats& st,
                   int bounce) const {
     if (!(t < e.t1)) return march_exit(r, e, rng, rec, st, bounce);
-    const float delta = settings_.optical_step / scene_.sigma_t;
-    const float len = std::min(delta, e.t1 - t);
-    const float k_t = std::exp(-scene_.sigma_t * len);
+    // the step's σ: the medium's, or the voxel run's at t (an empty run is passed whole)
+    float sigma = scene_.sigma_t, t_end = e.t1;
+    if (voxels_) {
+      const auto run = voxels_->run_at(r, t, e.t1);
+      sigma = run.sigma;
+      t_end = run.t_end;
+      if (!(sigma > 0.0f)) return march(r, e, t_end, rng, rec, st, bounce);
+    }
+    const float len = std::min(settings_.optical_step / sigma, t_end - t);
+    const float k_t = std::exp(-sigma * len);
     const float k_s = (1.0f - k_t) * scene_.albedo;
-    const glm::vec3 x = r.o + (t + std::min(truncated_exp_sample(rng, 1.0f - k_t), len)) * r.d;
+    const glm::vec3 x =
+        r.o + (t + std::min(truncated_exp_sample(rng, 1.0f - k_t, sigma), len)) * r.d;
     const glm::vec4 u{rng.next_float(), rng.next_float(), rng.next_float(), rng.next_float()};
     const auto s = step_.begin(x, r.d, k_t, k_s, phase_, u);
     note(st, s);
+    // the sun's share of k_s·L_i, at the step's point (x ∝ σ e^{-σ s} on the step)
+    glm::vec3 L_sun(0.0f);
+    if (sun_ && bounce < settings_.max_bounces) L_sun = k_s * sun_event(x, -r.d, phase_, rng);
     glm::vec3 L(0.0f);
     if (!s.scattered)
       L = march(r, e, t + len, rng, rec, st, bounce);
     else if (bounce < settings_.max_bounces)
       L = march_ray({x, s.direction()}, rng, rec, st, bounce + 1);
     step_.record(s, L, rec);
-    return step_.value(s, L);
+    return step_.value(s, L) + L_sun;
   }
 
   // C: the ray control variate (smc::ray_estimator) on the medium segment. beta is the factor
@@ -361,7 +421,10 @@ class integrator {
     const glm::vec2 u{rng.next_float(), rng.next_float()};
     const smc::ray_estimator<Strategy>& est = bounce == 0 ? ray_ : deep_;
     auto begin = [&](const auto& policy) {
-      return est.begin(r.o, r.d, e.t0, e.t1, scene_.sigma_t, scene_.albedo, policy, u);
+      if (!voxels_)
+        return est.begin(r.o, r.d, e.t0, e.t1, scene_.sigma_t, scene_.albedo, policy, u, phase_);
+      const auto& p = pieces(r, e);  // exact voxel runs (3D-DDA)
+      return est.begin(r.o, r.d, e.t0, p.data(), std::uint32_t(p.size()), policy, u, phase_);
     };
     // efficiency: EARS below the camera segment; on it too unless camera_split fixes it
     const bool efficient = settings_.splitting == splitting_kind::efficiency &&
@@ -387,15 +450,13 @@ class integrator {
       if constexpr (Strategy::uses_cache) {
         const auto v = est.view(seg, j, phase_);
         c = est.scatter(seg, j, v, next3(rng));
-        if (nee_)
-          direct = next_event(
-              c.position(), -r.d, phase_, [&](const glm::vec3& w) { return v.pdf(w); }, rng);
+        direct = light_events(
+            c.position(), -r.d, phase_, [&](const glm::vec3& w) { return v.pdf(w); }, rng);
       } else {
         c = est.scatter(seg, j, phase_, next3(rng));
-        if (nee_)
-          direct = next_event(
-              c.position(), -r.d, phase_, [&](const glm::vec3& w) { return phase_.pdf(-r.d, w); },
-              rng);
+        direct = light_events(
+            c.position(), -r.d, phase_, [&](const glm::vec3& w) { return phase_.pdf(-r.d, w); },
+            rng);
       }
       note(st, c.scatter);
       const glm::vec3 L = ray_cv({c.position(), c.direction()}, rng, rec, st, bounce + 1,
@@ -424,8 +485,9 @@ class integrator {
   const world& scene_;
   const cache_type& cache_;
   integrator_settings settings_;
-  bool nee_;
-  smc::isotropic_phase phase_;
+  bool nee_, sun_;
+  const voxel_medium* voxels_;  // null: homogeneous
+  medium_phase phase_;
   smc::inscatter_estimator<Strategy> inscatter_;
   smc::surface_estimator<Strategy> surface_;  // with ε = surface_defensive
   smc::step_estimator<Strategy> step_;

@@ -19,7 +19,7 @@
 int main(int argc, char** argv) {
   CLI::App app{"smc-render: a volumetric path tracer with a sequential Monte Carlo radiance cache"};
   std::string scene_name = "testbed", strategy = "is1_cv2", estimator = "ray-cv", output, png;
-  float albedo = 0.8f;
+  float albedo = 0.8f, anisotropy = 0.0f;
   int width = 64, height = 64, spp = 0, threads = 1;
   const render::render_options defaults;
   double time_budget = 0.0, threshold = defaults.cache.threshold, budget_mb = 1024.0;
@@ -30,10 +30,14 @@ int main(int argc, char** argv) {
   std::string learning = "staged", save_cache, load_cache;
   int stage_spp = 1;
   app.add_option("--scene", scene_name,
-                 "testbed | two-lights | a scene file (.json, docs/scenes.md)");
+                 "testbed | two-lights | cloud | a scene file (.json, docs/scenes.md)");
   auto* albedo_opt = app.add_option("--albedo", albedo,
                                     "single-scattering albedo (default: the scene's; testbed 0.8)")
                          ->check(CLI::Range(0.0f, 1.0f));
+  auto* anisotropy_opt =
+      app.add_option("--anisotropy", anisotropy,
+                     "Henyey-Greenstein g of the medium (default: the scene's; 0 isotropic)")
+          ->check(CLI::Range(-0.99f, 0.99f));
   app.add_option("--width", width, "image width")->check(CLI::Range(1, 16384));
   app.add_option("--height", height, "image height")->check(CLI::Range(1, 16384));
   auto* spp_opt = app.add_option("--spp", spp, "samples per pixel")->check(CLI::Range(1, 1 << 24));
@@ -73,6 +77,8 @@ int main(int argc, char** argv) {
   app.add_option("--surface-defensive", settings.surface_defensive,
                  "is1 mixture weight of cosine sampling at surface vertices")
       ->check(CLI::Range(0.0f, 1.0f));
+  app.add_flag("--phase-aware", settings.phase_aware,
+               "in-scatter control variate c_k x phase(w_k) (anisotropic media)");
   app.add_flag("--nee", settings.nee,
                "next-event estimation of the emitters (MIS, balance heuristic); free-flight and "
                "ray-cv");
@@ -113,6 +119,7 @@ int main(int argc, char** argv) {
   try {
     render::world scene = render::load_scene(scene_name);
     if (albedo_opt->count() > 0) scene.albedo = albedo;
+    if (anisotropy_opt->count() > 0) scene.anisotropy = anisotropy;
     render::render_options opt;
     opt.width = width;
     opt.height = height;

@@ -1,16 +1,19 @@
-// A scene of the reference renderer (docs/scenes.md): a box of homogeneous isotropic medium
-// (σ_t, albedo α), optional surfaces and emitters (geometry.hpp),
-// a gradient background at infinity and a pinhole camera. The default-constructed world is the
+// A scene of the reference renderer (docs/scenes.md): a box of medium (σ_t homogeneous, or
+// scaled voxel densities: medium.hpp; albedo α; isotropic or Henyey-Greenstein), optional
+// surfaces and emitters (geometry.hpp), an optional directional light, a gradient background
+// at infinity and a pinhole camera. The default-constructed world is the
 // `testbed` (the paper's §5 test-bed, made exact): the box [-1, 1]^3, σ_t = 3, albedo α, lit by
 // the gradient background, seen from (0, 0, 4) down -z with a 40° vertical FOV, no surfaces.
 // Built-in scenes and the JSON scene files are made by scene_file.hpp.
 #pragma once
 
 #include "geometry.hpp"
+#include "medium.hpp"
 #include "ray.hpp"
 
 #include <smc/direction.hpp>
 #include <smc/octree.hpp>
+#include <smc/phase.hpp>
 
 #include <glm/geometric.hpp>
 #include <glm/vec3.hpp>
@@ -30,13 +33,39 @@ struct view {
   float fov_degrees = 40.0f;
 };
 
+// The medium's phase function: Henyey-Greenstein of asymmetry g, exactly the isotropic phase
+// (and its sampling) at g = 0.
+struct medium_phase {
+  smc::henyey_greenstein hg{0.0f};
+  bool isotropic = true;
+  medium_phase() = default;
+  explicit medium_phase(float g) : hg(g), isotropic(hg.g() == 0.0f) {}
+  float eval(const glm::vec3& wo, const glm::vec3& wi) const {
+    return isotropic ? smc::inv_four_pi : hg.eval(wo, wi);
+  }
+  float pdf(const glm::vec3& wo, const glm::vec3& wi) const { return eval(wo, wi); }
+  smc::phase_sample sample(const glm::vec3& wo, const glm::vec2& u) const {
+    return isotropic ? smc::isotropic_phase{}.sample(wo, u) : hg.sample(wo, u);
+  }
+};
+
+// A directional light (the sun) reached only by next-event estimation: radiance `radiance`
+// (the irradiance on a plane facing it) from the unit direction `direction` (toward the light).
+struct directional_light {
+  glm::vec3 direction{0.0f, 1.0f, 0.0f};
+  glm::vec3 radiance{0.0f};
+};
+
 struct world {
   std::string name = "testbed";
-  float sigma_t = 3.0f;
+  float sigma_t = 3.0f;  // with a density grid: the scale of its values
   float albedo = 0.8f;
+  float anisotropy = 0.0f;  // the Henyey-Greenstein g of the medium (0: isotropic)
   smc::aabb box{glm::vec3(-1.0f), glm::vec3(1.0f)};
+  std::shared_ptr<const voxel_medium> density;  // null: homogeneous σ_t in the box
   glm::vec3 top{1.0f, 0.85f, 0.6f};
   glm::vec3 bottom{0.1f, 0.25f, 0.6f};
+  directional_light sun;  // off while its radiance is 0
   view camera;
   std::shared_ptr<const geometry> surfaces;  // null: the medium alone
 
@@ -50,6 +79,9 @@ struct world {
   }
 
   bool has_surfaces() const { return surfaces && !surfaces->empty(); }
+  bool has_sun() const {
+    return sun.radiance.x > 0.0f || sun.radiance.y > 0.0f || sun.radiance.z > 0.0f;
+  }
 
   // L_b(ω) = bottom + (top - bottom)·(ω_y + 1)/2, ω the escaping ray's travel direction.
   glm::vec3 background(const glm::vec3& d) const {

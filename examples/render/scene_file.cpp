@@ -119,13 +119,13 @@ glm::vec3 rotate_y(const glm::vec3& p, float degrees) {
 
 }  // namespace
 
-std::vector<std::string> scene_names() { return {"testbed", "two-lights"}; }
+std::vector<std::string> scene_names() { return {"testbed", "two-lights", "cloud"}; }
 
 world load_scene(const std::string& name) {
   if (name == "testbed") return world{};
-  if (name == "two-lights") {
+  if (name == "two-lights" || name == "cloud") {
     const char* dir = std::getenv("SMC_SCENE_DIR");
-    return load_scene_file(std::string(dir && *dir ? dir : SMC_SCENE_DIR) + "/two-lights.json");
+    return load_scene_file(std::string(dir && *dir ? dir : SMC_SCENE_DIR) + "/" + name + ".json");
   }
   if (name.size() > 5 && name.compare(name.size() - 5, 5, ".json") == 0)
     return load_scene_file(name);
@@ -154,7 +154,7 @@ world parse_scene(const std::string& text, const std::string& directory,
   }
   try {
     const reader r(root, origin);
-    r.allow({"name", "camera", "medium", "background", "materials", "shapes"});
+    r.allow({"name", "camera", "medium", "background", "sun", "materials", "shapes"});
     world w;
     w.name = r.has("name") ? r.string("name") : origin;
     if (r.has("camera")) {
@@ -172,15 +172,57 @@ world parse_scene(const std::string& text, const std::string& directory,
     }
     {
       const reader m = r.child("medium");
-      m.allow({"box", "sigma_t", "albedo"});
+      m.allow({"box", "sigma_t", "albedo", "anisotropy", "density"});
       const reader b = m.child("box");
       b.allow({"min", "max"});
       w.box = {b.vec3("min"), b.vec3("max")};
       if (!w.box.valid()) b.fail("min must be below max on every axis");
       w.sigma_t = m.number("sigma_t");
       w.albedo = m.number("albedo");
+      w.anisotropy = m.number("anisotropy", 0.0f);
       if (!(w.sigma_t > 0.0f)) m.fail("sigma_t must be > 0");
       if (!(w.albedo >= 0.0f && w.albedo <= 1.0f)) m.fail("albedo must be in [0, 1]");
+      if (!(w.anisotropy > -1.0f && w.anisotropy < 1.0f)) m.fail("anisotropy must be in (-1, 1)");
+      if (m.has("density")) {
+        const reader d = m.child("density");
+        voxel_data data;
+        if (d.has("procedural")) {
+          d.allow({"procedural", "resolution", "seed"});
+          if (d.string("procedural") != "cloud") d.fail("procedural must be \"cloud\"");
+          const float res = d.number("resolution", 64.0f), seed = d.number("seed", 1.0f);
+          if (!(res >= 1.0f && res <= 256.0f) || res != std::floor(res))
+            d.fail("resolution must be an integer in [1, 256]");
+          if (!(seed >= 0.0f && seed < 1e9f) || seed != std::floor(seed))
+            d.fail("seed must be a non-negative integer");
+          data.resolution = glm::ivec3(int(res));
+          data.values = procedural_cloud(int(res), std::uint32_t(seed));
+        } else {
+          d.allow({"nanovdb", "grid"});
+          const std::string file = join(directory, d.string("nanovdb"));
+          const std::string grid = d.has("grid") ? d.string("grid") : std::string();
+          try {
+            data = read_nanovdb(file, grid);
+          } catch (const std::runtime_error& e) {
+            d.fail(e.what());
+          }
+        }
+        try {
+          w.density = std::make_shared<voxel_medium>(w.box, data.resolution, std::move(data.values),
+                                                     w.sigma_t);
+        } catch (const std::invalid_argument& e) {
+          d.fail(e.what());
+        }
+      }
+    }
+    if (r.has("sun")) {
+      const reader l = r.child("sun");
+      l.allow({"direction", "radiance"});
+      const glm::vec3 d = l.vec3("direction");
+      if (!(glm::length(d) > 0.0f)) l.fail("direction must not be zero");
+      w.sun.direction = glm::normalize(d);
+      w.sun.radiance = l.vec3("radiance");
+      for (int c = 0; c < 3; ++c)
+        if (!(w.sun.radiance[c] >= 0.0f)) l.fail("radiance must be >= 0");
     }
     if (r.has("background")) {
       const reader b = r.child("background");

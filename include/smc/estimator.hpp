@@ -27,6 +27,7 @@
 // channel; ω_o and the step's ray direction are normalised, zero or NaN ones become +z.
 #pragma once
 
+#include "smc/cell_centres.hpp"
 #include "smc/phase.hpp"
 #include "smc/radiance_cache.hpp"
 #include "smc/recorder.hpp"
@@ -88,14 +89,15 @@ struct inscatter_sample {
   float pdf;            // p(ω_i) > 0
   float phase;          // Φ(ω_o, ω_i)
   Spectrum G;           // ∫ g over the sphere
-  Spectrum g_radiance;  // g̃(ω_i); the control variate is g = g̃/4π
+  Spectrum g_radiance;  // g̃(ω_i), what the record learns with
   std::uint32_t leaf;
   grid_shape shape;
   std::uint32_t cell;
+  Spectrum g;  // the control variate at ω_i: g̃/4π, or c_k·Φ(ω_o, ω_k) (phase-aware)
   const glm::vec3& direction() const { return wi; }
   // finish() is affine in L: estimate = offset() + weight()·L. A wavefront renderer can
   // accumulate it forward like emission and throughput (docs/embedding.md).
-  Spectrum offset() const { return G - scale(g_radiance, inv_four_pi / pdf); }
+  Spectrum offset() const { return G - scale(g, 1.0f / pdf); }
   float weight() const { return phase / pdf; }
 };
 
@@ -110,10 +112,48 @@ class inscatter_estimator
   using view_type = vertex_view<Strategy, Spectrum, Phase>;
   static constexpr cv_order order = Strategy::control_variate;
 
-  explicit inscatter_estimator(const cache_type& cache, float defensive = default_defensive)
-      : cache_(&cache), eps_(detail::clamp_defensive(defensive)) {}
+  // phase_aware (beyond the paper; method.md, "Anisotropy"): the control variate becomes the
+  // cell-constant g(ω) = c_k·Φ(ω_o, ω_k), G = (4π/N)·Σ_k c_k·Φ(ω_o, ω_k) — exact for any
+  // phase function, and close to f = L·Φ where the default g = g̃/4π ignores Φ. O(N) per
+  // vertex; leaves of more than max_cv_cells cells (or non-power-of-two shapes) keep the
+  // default control variate.
+  explicit inscatter_estimator(const cache_type& cache, float defensive = default_defensive,
+                               bool phase_aware = false, std::uint32_t max_cv_cells = 512)
+      : cache_(&cache),
+        eps_(detail::clamp_defensive(defensive)),
+        centres_(phase_aware && Strategy::control_variate != cv_order::none ? max_cv_cells : 0) {}
 
   float defensive() const { return eps_; }
+  bool phase_aware() const { return centres_.find({1, 1}) != nullptr; }
+  // The cell centres of the phase-aware control variate (empty unless phase_aware()).
+  const cell_centre_table& centres() const { return centres_; }
+  // Fills t for shape and ω_o (left empty if the shape is not tabulated or too large).
+  template <typename Phase>
+  void fill(phase_table& t, grid_shape shape, const Phase& phase, const glm::vec3& wo) const {
+    const glm::vec3* c = centres_.find(shape);
+    if (!c || shape.cells() > phase_table::capacity) return;
+    for (std::uint32_t k = 0; k < shape.cells(); ++k) t.value[k] = phase.eval(wo, c[k]);
+    t.shape = shape;
+  }
+  // (4π/N)·Σ_k c_k·Φ(ω_o, ω_k) over a leaf: ∫ L̃·Φ for the cell-constant L̃ (the phase-aware G),
+  // or false if its shape is not tabulated. A table of the leaf's shape (for this ω_o) saves
+  // the N phase evaluations.
+  template <typename Phase>
+  bool phase_integral(const leaf_view<Spectrum>& l, const Phase& phase, const glm::vec3& wo,
+                      Spectrum& G, const phase_table* table = nullptr) const {
+    const glm::vec3* c = centres_.find(l.shape());
+    if (!c) return false;
+    Spectrum sum = spectrum_traits<Spectrum>::zero();
+    const std::uint32_t N = l.shape().cells();
+    if (table && table->shape == l.shape()) {
+      for (std::uint32_t k = 0; k < N; ++k) sum = sum + scale(l.coefficient(k), table->value[k]);
+    } else {
+      for (std::uint32_t k = 0; k < N; ++k)
+        sum = sum + scale(l.coefficient(k), phase.eval(wo, c[k]));
+    }
+    G = scale(sum, four_pi / float(N));
+    return true;
+  }
   const cache_type& cache() const { return *cache_; }
 
   // The vertex at x: one leaf lookup (the phase must outlive the view).
@@ -130,26 +170,42 @@ class inscatter_estimator
       const glm::vec3 w = safe_normalize(wo);
       const phase_sample ps = phase.sample(w, {u.y, u.z});
       const Spectrum zero = spectrum_traits<Spectrum>::zero();
-      return {x, w, ps.direction, ps.pdf, phase.eval(w, ps.direction), zero, zero, 0, {}, 0};
+      return {x, w, ps.direction, ps.pdf, phase.eval(w, ps.direction), zero, zero, 0, {}, 0, zero};
     } else {
       return begin(x, view(x, wo, phase), u);
     }
   }
   // The same from a view of the vertex at x (several draws share one lookup).
+  // (table: Φ at the cell centres for v's ω_o, optional; phase-aware only.)
   template <typename Phase>
-  sample begin(const glm::vec3& x, const view_type<Phase>& v, const glm::vec3& u) const {
+  sample begin(const glm::vec3& x, const view_type<Phase>& v, const glm::vec3& u,
+               const phase_table* table = nullptr) const {
     const auto d = v.sample(u);
-    return {x,           v.wo(),      d.direction,         d.pdf,         v.phase(d.direction),
-            v.mean(),    v.control_at(d.st), v.leaf().node(), v.leaf().shape(), d.cell};
+    const Spectrum g_radiance = v.control_at(d.st);
+    sample s{x,
+             v.wo(),
+             d.direction,
+             d.pdf,
+             v.phase(d.direction),
+             v.mean(),
+             g_radiance,
+             v.leaf().node(),
+             v.leaf().shape(),
+             d.cell,
+             scale(g_radiance, inv_four_pi)};
+    if constexpr (order != cv_order::none) {
+      const leaf_view<Spectrum>& l = v.leaf();
+      if (phase_integral(l, v.phase_function(), v.wo(), s.G, table))  // phase-aware
+        s.g = scale(l.coefficient(d.cell), v.phase(centres_.find(l.shape())[d.cell]));
+    }
+    return s;
   }
 
-  // G + (f - g)/p with f = L·Φ, g = g̃/4π for the traced L (finish = record + value).
+  // G + (f - g)/p with f = L·Φ for the traced L (finish = record + value).
   Spectrum value(const sample& s, const Spectrum& L) const {
     if (!is_finite(L)) return s.G;
     // a huge finite L can overflow float arithmetic: saturate rather than return Inf
-    return finite_or(Spectrum(s.G + scale(L, s.phase / s.pdf) -
-                              scale(s.g_radiance, inv_four_pi / s.pdf)),
-                     s.G);
+    return finite_or(Spectrum(s.G + scale(L, s.phase / s.pdf) - scale(s.g, 1.0f / s.pdf)), s.G);
   }
 
   // Convenience: begin, trace(x, ω_i) → L, finish.
@@ -163,6 +219,7 @@ class inscatter_estimator
  private:
   const cache_type* cache_;
   float eps_;
+  cell_centre_table centres_;  // empty unless phase-aware
 };
 
 // The snapshot of one ray-marching step (eq. 9).
@@ -210,8 +267,18 @@ class step_estimator
     if constexpr (!Strategy::uses_cache) {
       if (u.x < pt_analog) return {false, x, dir, pt_analog, 0.0f, k_t, k_s, zero, zero, 0, {}, 0};
       const phase_sample ps = phase.sample(wo, {u.z, u.w});
-      return {true, x, ps.direction, (1.0f - pt_analog) * ps.pdf, phase.eval(wo, ps.direction),
-              k_t,  k_s, zero,      zero,                         0, {}, 0};
+      return {true,
+              x,
+              ps.direction,
+              (1.0f - pt_analog) * ps.pdf,
+              phase.eval(wo, ps.direction),
+              k_t,
+              k_s,
+              zero,
+              zero,
+              0,
+              {},
+              0};
     } else {
       const vertex_view<Strategy, Spectrum, Phase> v(cache_->view(x), phase, wo, eps_);
       const leaf_view<Spectrum>& c = v.leaf();
@@ -228,15 +295,17 @@ class step_estimator
       }
       const float eps = Strategy::importance_sampling ? eps_ : 1.0f;  // is0: analog only
       const float pt = (1.0f - eps) * pt_cache + eps * pt_analog;
-      if (u.x < pt) return {false, x, dir, pt, 0.0f, k_t, k_s, G, g_ray, c.node(), c.shape(), cell_ray};
+      if (u.x < pt)
+        return {false, x, dir, pt, 0.0f, k_t, k_s, G, g_ray, c.node(), c.shape(), cell_ray};
       // Ω_s: the joint density is (1 - P_t)·p(ω) with p the mixture whose cache weight is
       // (1-ε)(1-P_t^cache) / (1 - P_t): sampled as that two-component mixture
       const float w_cache = (1.0f - eps) * (1.0f - pt_cache), w_phase = eps * (1.0f - pt_analog);
       const float e = w_cache + w_phase > 0.0f ? w_phase / (w_cache + w_phase) : 1.0f;
       const vertex_view<Strategy, Spectrum, Phase> vs(c, phase, wo, e);
       const auto d = vs.sample(ud);
-      return {true,    x,   d.direction, (1.0f - pt) * d.pdf, phase.eval(wo, d.direction), k_t,
-              k_s,     G,   vs.control_at(d.st), c.node(), c.shape(), d.cell};
+      return {true,      x,     d.direction, (1.0f - pt) * d.pdf, phase.eval(wo, d.direction),
+              k_t,       k_s,   G,           vs.control_at(d.st), c.node(),
+              c.shape(), d.cell};
     }
   }
 

@@ -47,6 +47,7 @@ struct ray_cv_config {
   std::uint32_t knots = 4;                  // K, 1 … max_knots
   std::uint32_t level = ~std::uint32_t(0);  // the octree level G' reads (default: the leaves)
   float defensive = default_defensive;      // ε of the in-scatter estimates (is1)
+  bool phase_aware = false;  // their phase-aware control variate (inscatter_estimator)
 };
 
 // What begin() knew about a segment: its weights, its control variate and the continuations
@@ -71,6 +72,9 @@ struct ray_segment {
   std::uint32_t leaf[max_continuations];  // the leaf containing x(u_j)
   float distance[max_continuations];      // t(u_j): the forced-scattering distances
   Spectrum g_prime[max_continuations];    // G'(u_j)
+  // phase-aware: Φ(-d, ω_k) at the cell centres of the first knot's leaf shape, shared by the
+  // knots and the continuations' in-scatter estimates (all of ω_o = -d)
+  phase_table phase;
 
   // The segment's estimate without its continuations: T·L_behind + W·∫G'.
   Spectrum base(const Spectrum& behind) const { return scale(behind, transmittance) + control; }
@@ -100,7 +104,7 @@ class ray_estimator {
   static constexpr bool uses_cv = Strategy::control_variate != cv_order::none;
 
   ray_estimator(const cache_type& cache, const ray_cv_config& config = {})
-      : cache_(&cache), config_(config), inscatter_(cache, config.defensive) {
+      : cache_(&cache), config_(config), inscatter_(cache, config.defensive, config.phase_aware) {
     config_.knots = config.knots < 1
                         ? 1
                         : (config.knots > segment::max_knots ? segment::max_knots : config.knots);
@@ -112,9 +116,12 @@ class ray_estimator {
   // Phase 1 for the segment o + t·d, t from t0 through the pieces: T, W, the control variate
   // and its exact integral, then s = policy(segment) and the continuations' forced points.
   // u.x decides the roulette / splitting count, u.y the stratified positions. d is unit.
-  template <typename Policy>
+  // With config.phase_aware, a knot's value is the phase-weighted leaf integral
+  // (4π/N)·Σ_k c_k·Φ(-d, ω_k) instead of the leaf mean (ω_o = -d at every point of the ray).
+  template <typename Policy, typename Phase = isotropic_phase>
   segment begin(const glm::vec3& o, const glm::vec3& d, float t0, const medium_piece* pieces,
-                std::uint32_t count, Policy&& policy, const glm::vec2& u) const {
+                std::uint32_t count, Policy&& policy, const glm::vec2& u,
+                const Phase& phase = Phase{}) const {
     segment seg;
     seg.direction = d;
     // T and W = Σ α_i (E_{i-1} - E_i), E = e^{-τ}
@@ -135,14 +142,28 @@ class ray_estimator {
       if (config_.control == ray_cv_config::control_kind::knots) {
         seg.knots = config_.knots;
         Spectrum sum = spectrum_traits<Spectrum>::zero();
+        bool filled = false;
+        std::uint32_t last_node = ~std::uint32_t(0);  // knots in one leaf share its value
         float m2 = 0.0f;
         seg.young = ~std::uint32_t(0);
         piece_walk walk(pieces, count, t0, seg.weight, seg.transmittance);
         for (std::uint32_t k = 0; k < seg.knots; ++k) {
           const float tk = walk.at((float(k) + 0.5f) / float(seg.knots));
-          const auto& info = snap.summary(snap.locate(o + tk * d, config_.level));
+          const std::uint32_t node = snap.locate(o + tk * d, config_.level);
+          const auto& info = snap.summary(node);
           seg.knot[k] = info.mean;
-          sum = sum + info.mean;
+          if (config_.phase_aware && snap.is_leaf(node)) {
+            if (node == last_node) {
+              seg.knot[k] = seg.knot[k - 1];
+            } else {
+              const leaf_view<Spectrum> l = snap.view(node);
+              if (!filled) inscatter_.fill(seg.phase, l.shape(), phase, -d);
+              filled = true;
+              inscatter_.phase_integral(l, phase, -d, seg.knot[k], &seg.phase);
+            }
+            last_node = node;
+          }
+          sum = sum + seg.knot[k];
           m2 += info.residual_m2;
           seg.young = info.residual_count < seg.young ? info.residual_count : seg.young;
         }
@@ -183,11 +204,12 @@ class ray_estimator {
   }
 
   // A homogeneous segment [t0, t1].
-  template <typename Policy>
+  template <typename Policy, typename Phase = isotropic_phase>
   segment begin(const glm::vec3& o, const glm::vec3& d, float t0, float t1, float sigma_t,
-                float albedo, Policy&& policy, const glm::vec2& u) const {
+                float albedo, Policy&& policy, const glm::vec2& u,
+                const Phase& phase = Phase{}) const {
     const medium_piece piece{t1, sigma_t, albedo};
-    return begin(o, d, t0, &piece, 1, std::forward<Policy>(policy), u);
+    return begin(o, d, t0, &piece, 1, std::forward<Policy>(policy), u, phase);
   }
 
   // Phase 2, per continuation j < seg.continuations: the in-scatter sample at x_j (u: the
@@ -217,7 +239,8 @@ class ray_estimator {
   template <typename Phase>
   continuation scatter(const segment& seg, std::uint32_t j,
                        const vertex_view<Strategy, Spectrum, Phase>& v, const glm::vec3& u) const {
-    return {inscatter_.begin(seg.position[j], v, u), seg.g_prime[j], seg.continuation_weight()};
+    return {inscatter_.begin(seg.position[j], v, u, &seg.phase), seg.g_prime[j],
+            seg.continuation_weight()};
   }
 
   // Continuation j's share of the segment's estimate for the traced L, (W/s)(L̂_i - G'), and
