@@ -146,7 +146,7 @@ TEST_CASE("delta tracking draws distances with the exact free-flight distributio
     const auto res = smc_test::chi2_test(observed, expected);
     INFO("chord " << k << " chi2 " << res.statistic << " dof " << res.dof);
     CHECK(res.impossible == 0);
-    worst_p = std::min(worst_p, res.p_value);
+    if (!(res.p_value >= worst_p)) worst_p = res.p_value;  // a NaN sticks and fails below
   }
   CHECK(worst_p >= smc_test::test_alpha / 10.0);
 }

@@ -68,7 +68,8 @@ radiance_cache_config config(const aabb& bounds) {
 template <typename Strategy, typename Policy, typename Phase = isotropic_phase>
 batch_stat run(const medium& m, const aabb& cache_bounds, const ray_cv_config& rc, Policy policy,
                int n, std::uint64_t seed, field_kind f = field_kind::smooth,
-               const Phase& phase = Phase{}, const glm::vec3* dir = nullptr) {
+               const Phase& phase = Phase{}, const glm::vec3* dir = nullptr,
+               bool phase_in_begin = true) {
   radiance_cache<glm::vec3> cache(config(cache_bounds));
   const ray_estimator<Strategy> est(cache, rc);
   immediate_recorder<> rec(cache);
@@ -82,8 +83,11 @@ batch_stat run(const medium& m, const aabb& cache_bounds, const ray_cv_config& r
     const glm::vec3 d = dir ? *dir
                             : glm::normalize(glm::vec3(1.0f, 0.6f * rng.next_float() - 0.3f,
                                                        0.6f * rng.next_float() - 0.3f));
-    const auto seg = est.begin(o, d, m.t0, m.pieces.data(), std::uint32_t(m.pieces.size()), policy,
-                               {rng.next_float(), rng.next_float()}, phase);
+    const glm::vec2 u{rng.next_float(), rng.next_float()};
+    const auto count = std::uint32_t(m.pieces.size());
+    const auto seg = phase_in_begin
+                         ? est.begin(o, d, m.t0, m.pieces.data(), count, policy, u, phase)
+                         : est.begin(o, d, m.t0, m.pieces.data(), count, policy, u);
     glm::dvec3 v(seg.base(glm::vec3(behind)));
     for (std::uint32_t j = 0; j < seg.continuations; ++j) {
       const auto c =
@@ -146,6 +150,9 @@ TEMPLATE_TEST_CASE("phase-aware ray estimates are unbiased at g = 0.6", "[ray_es
     INFO(TestType::name() << " pieces " << m.pieces.size());
     CHECK_UNBIASED(
         (run<TestType>(m, box, rc, residual_roulette{}, 40000, seed++, field_kind::lobe, hg, &d)));
+    // begin() without the phase (its Φ table then holds the isotropic phase): still unbiased
+    CHECK_UNBIASED((run<TestType>(m, box, rc, residual_roulette{}, 40000, seed++, field_kind::lobe,
+                                  hg, &d, false)));
   }
 }
 

@@ -395,7 +395,8 @@ class integrator {
     note(st, s);
     // the sun's share of k_s·L_i, at the step's point (x ∝ σ e^{-σ s} on the step)
     glm::vec3 L_sun(0.0f);
-    if (sun_ && bounce < settings_.max_bounces) L_sun = k_s * sun_event(x, -r.d, phase_, rng);
+    if (sun_ && k_s > 0.0f && bounce < settings_.max_bounces)
+      L_sun = k_s * sun_event(x, -r.d, phase_, rng);
     glm::vec3 L(0.0f);
     if (!s.scattered)
       L = march(r, e, t + len, rng, rec, st, bounce);

@@ -85,6 +85,8 @@ voxel_data read_nanovdb(const std::string& path, const std::string& grid) {
   for (int a = 0; a < 3; ++a)
     if (out.resolution[a] < 1 || out.resolution[a] > 1024)
       throw std::runtime_error(path + ": the active box must be 1 … 1024 voxels per axis");
+  if (std::uint64_t(dim[0]) * std::uint64_t(dim[1]) * std::uint64_t(dim[2]) > (1ull << 26))
+    throw std::runtime_error(path + ": the active box holds more than 2^26 voxels (256 MiB)");
   out.values.resize(std::size_t(dim[0]) * std::size_t(dim[1]) * std::size_t(dim[2]));
   auto acc = g->getAccessor();
   std::size_t i = 0;

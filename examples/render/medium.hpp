@@ -20,6 +20,7 @@
 #include <smc/octree.hpp>
 #include <smc/random.hpp>
 
+#include <glm/geometric.hpp>
 #include <glm/vec3.hpp>
 
 #include <algorithm>
@@ -48,14 +49,20 @@ class voxel_medium {
                                   std::to_string(res.y) + "x" + std::to_string(res.z));
     if (!(sigma_scale >= 0.0f) || !std::isfinite(sigma_scale))
       throw std::invalid_argument("voxel medium: sigma_t must be finite and >= 0");
+    const float diagonal = glm::length(box.upper - box.lower);
     for (float& v : d_) {
       if (!(v >= 0.0f) || !std::isfinite(v))
         throw std::invalid_argument("voxel medium: densities must be finite and >= 0");
       v *= sigma_scale;  // stored as σ_t
+      // an optical depth beyond 1e6 across the box would stall the trackers' float steps
+      if (!(v * diagonal <= 1e6f))
+        throw std::invalid_argument(
+            "voxel medium: sigma_t x density x box diagonal must be <= 1e6");
     }
     cell_ = (box.upper - box.lower) / glm::vec3(res);
     macro_res_ = (res + (macro_size - 1)) / macro_size;
     macro_cell_ = cell_ * float(macro_size);
+    min_cell_ = std::min(cell_.x, std::min(cell_.y, cell_.z));
     macro_.assign(std::size_t(macro_res_.x) * std::size_t(macro_res_.y) * std::size_t(macro_res_.z),
                   0.0f);
     for (int z = 0; z < res.z; ++z)
@@ -136,7 +143,8 @@ class voxel_medium {
     float t_end;
   };
   local_run run_at(const ray& r, float t, float t1) const {
-    const glm::vec3 x = r.o + t * r.d;
+    // the voxel ahead of t: a run that ends at t (rounding) must not be found again
+    const glm::vec3 x = r.o + (t + 1e-4f * min_cell_) * r.d;
     const glm::ivec3 m = macro_of(x);
     if (!(macro_[macro_index(m)] > 0.0f)) {
       const glm::vec3 lo = box_.lower + glm::vec3(m) * macro_cell_;
@@ -220,15 +228,14 @@ class voxel_medium {
     int step[3];
     float t_next[3], t_delta[3];
     for (int a = 0; a < 3; ++a) {
-      const float inv = r.d[a] != 0.0f ? 1.0f / r.d[a] : 0.0f;
       if (r.d[a] > 0.0f) {
         step[a] = 1;
-        t_next[a] = (box_.lower[a] + float(c[a] + 1) * cell_[a] - r.o[a]) * inv;
-        t_delta[a] = cell_[a] * inv;
+        t_next[a] = (box_.lower[a] + float(c[a] + 1) * cell_[a] - r.o[a]) / r.d[a];
+        t_delta[a] = cell_[a] / r.d[a];
       } else if (r.d[a] < 0.0f) {
         step[a] = -1;
-        t_next[a] = (box_.lower[a] + float(c[a]) * cell_[a] - r.o[a]) * inv;
-        t_delta[a] = -cell_[a] * inv;
+        t_next[a] = (box_.lower[a] + float(c[a]) * cell_[a] - r.o[a]) / r.d[a];
+        t_delta[a] = -cell_[a] / r.d[a];
       } else {
         step[a] = 0;
         t_next[a] = std::numeric_limits<float>::infinity();
@@ -302,6 +309,7 @@ class voxel_medium {
   glm::vec3 cell_;
   glm::ivec3 macro_res_;
   glm::vec3 macro_cell_;
+  float min_cell_;
   std::vector<float> macro_;  // the majorant σ̄ of each macro cell
   float max_sigma_ = 0.0f;
 };

@@ -192,8 +192,8 @@ world parse_scene(const std::string& text, const std::string& directory,
           const float res = d.number("resolution", 64.0f), seed = d.number("seed", 1.0f);
           if (!(res >= 1.0f && res <= 256.0f) || res != std::floor(res))
             d.fail("resolution must be an integer in [1, 256]");
-          if (!(seed >= 0.0f && seed < 1e9f) || seed != std::floor(seed))
-            d.fail("seed must be a non-negative integer");
+          if (!(seed >= 0.0f && seed < 16777216.0f) || seed != std::floor(seed))
+            d.fail("seed must be an integer in [0, 2^24)");
           data.resolution = glm::ivec3(int(res));
           data.values = procedural_cloud(int(res), std::uint32_t(seed));
         } else {
@@ -218,7 +218,8 @@ world parse_scene(const std::string& text, const std::string& directory,
       const reader l = r.child("sun");
       l.allow({"direction", "radiance"});
       const glm::vec3 d = l.vec3("direction");
-      if (!(glm::length(d) > 0.0f)) l.fail("direction must not be zero");
+      const float len = glm::length(d);
+      if (!(len > 0.0f) || !std::isfinite(len)) l.fail("direction must be finite and not zero");
       w.sun.direction = glm::normalize(d);
       w.sun.radiance = l.vec3("radiance");
       for (int c = 0; c < 3; ++c)

@@ -195,8 +195,14 @@ class inscatter_estimator
              scale(g_radiance, inv_four_pi)};
     if constexpr (order != cv_order::none) {
       const leaf_view<Spectrum>& l = v.leaf();
-      if (phase_integral(l, v.phase_function(), v.wo(), s.G, table))  // phase-aware
-        s.g = scale(l.coefficient(d.cell), v.phase(centres_.find(l.shape())[d.cell]));
+      if (phase_integral(l, v.phase_function(), v.wo(), s.G, table)) {  // phase-aware
+        // g from the same Φ values as G (the table's when it was used), so E[g/p] = G
+        // exactly whatever phase or ω_o the table was filled with
+        const float phi = table && table->shape == l.shape()
+                              ? table->value[d.cell]
+                              : v.phase(centres_.find(l.shape())[d.cell]);
+        s.g = scale(l.coefficient(d.cell), phi);
+      }
     }
     return s;
   }

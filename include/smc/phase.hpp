@@ -70,12 +70,14 @@ struct cosine_lobe {
 // g > 0 scatters forward (ω_i ≈ -ω_o, the incoming ray's travel direction). E[-ω_o·ω_i] = g.
 // g is clamped to [-0.999, 0.999] (as pbrt-v4 clamps to ±0.99): at |g| → 1 the density
 // becomes a delta and float arithmetic loses it; below that bound no NaN or Inf arises.
+// |g| < 1e-3 is taken as 0 (isotropic), where the inverse CDF loses its precision: sampling
+// and density then agree exactly.
 class henyey_greenstein {
  public:
   static constexpr float max_g = 0.999f;
 
   explicit henyey_greenstein(float g) : g_(g > max_g ? max_g : (g < -max_g ? -max_g : g)) {
-    if (!(g == g)) g_ = 0.0f;  // NaN: isotropic
+    if (!(g == g) || std::abs(g_) < 1e-3f) g_ = 0.0f;  // NaN or tiny: isotropic
   }
   float g() const { return g_; }
 
