@@ -119,3 +119,15 @@ TEST_CASE("HG sample() follows Phi (chi2 over cos theta x azimuth)", "[phase]") 
     CHECK(res.p_value >= smc_test::test_alpha);
   }
 }
+
+TEST_CASE("HG with |g| < 1e-3 is the isotropic phase, in sampling and density", "[phase]") {
+  for (float g : {5e-4f, -9e-4f, 0.0f}) {
+    const henyey_greenstein hg(g);
+    CHECK(hg.g() == 0.0f);
+    const glm::vec3 wo(0.0f, 0.0f, 1.0f);
+    const phase_sample s = hg.sample(wo, {0.3f, 0.7f});
+    CHECK(s.pdf == inv_four_pi);
+    CHECK(hg.eval(wo, s.direction) == inv_four_pi);
+  }
+  CHECK(henyey_greenstein(2e-3f).g() == 2e-3f);
+}
