@@ -216,45 +216,51 @@ class voxel_medium {
     });
   }
 
+  // A 3D-DDA's state (Amanatides & Woo 1987) in cell c of a grid of cells `size` from `lower`:
+  // where r crosses the next cell face along each axis, and by how much it moves per cell.
+  struct dda {
+    glm::ivec3 c, step;
+    glm::vec3 t_next, t_delta;
+    dda(const glm::vec3& lower, const ray& r, const glm::vec3& size, glm::ivec3 cell) : c(cell) {
+      for (int a = 0; a < 3; ++a) {
+        step[a] = r.d[a] > 0.0f ? 1 : (r.d[a] < 0.0f ? -1 : 0);
+        if (step[a] == 0) {
+          t_next[a] = std::numeric_limits<float>::infinity();
+          t_delta[a] = 0.0f;
+          continue;
+        }
+        const float face = lower[a] + float(c[a] + (step[a] > 0 ? 1 : 0)) * size[a];
+        t_next[a] = (face - r.o[a]) / r.d[a];
+        t_delta[a] = float(step[a]) * size[a] / r.d[a];
+      }
+    }
+    // The axis whose face r crosses first.
+    int axis() const {
+      return t_next.x < t_next.y ? (t_next.x < t_next.z ? 0 : 2) : (t_next.y < t_next.z ? 1 : 2);
+    }
+  };
+
   // The voxels [lo, hi] that r crosses on [ta, tb] (tb > ta), in order: visit(t_entry, σ). The
   // DDA of walk(), specialised for the runs (incremental index, no per-voxel callback object).
   template <typename Visit>
   void voxel_walk(const ray& r, float ta, float tb, glm::ivec3 lo, glm::ivec3 hi,
                   Visit& visit) const {
-    glm::ivec3 c = voxel_of(r.o + ta * r.d, lo, hi);
+    dda w(box_.lower, r, cell_, voxel_of(r.o + ta * r.d, lo, hi));
     const std::ptrdiff_t stride[3] = {1, std::ptrdiff_t(res_.x),
                                       std::ptrdiff_t(res_.x) * std::ptrdiff_t(res_.y)};
-    std::ptrdiff_t idx = std::ptrdiff_t(index(c));
-    int step[3];
-    float t_next[3], t_delta[3];
-    for (int a = 0; a < 3; ++a) {
-      if (r.d[a] > 0.0f) {
-        step[a] = 1;
-        t_next[a] = (box_.lower[a] + float(c[a] + 1) * cell_[a] - r.o[a]) / r.d[a];
-        t_delta[a] = cell_[a] / r.d[a];
-      } else if (r.d[a] < 0.0f) {
-        step[a] = -1;
-        t_next[a] = (box_.lower[a] + float(c[a]) * cell_[a] - r.o[a]) / r.d[a];
-        t_delta[a] = -cell_[a] / r.d[a];
-      } else {
-        step[a] = 0;
-        t_next[a] = std::numeric_limits<float>::infinity();
-        t_delta[a] = 0.0f;
-      }
-    }
+    std::ptrdiff_t idx = std::ptrdiff_t(index(w.c));
     for (float t = ta;;) {
-      const int a =
-          t_next[0] < t_next[1] ? (t_next[0] < t_next[2] ? 0 : 2) : (t_next[1] < t_next[2] ? 1 : 2);
-      const float t_out = t_next[a] < tb ? t_next[a] : tb;
+      const int a = w.axis();
+      const float t_out = w.t_next[a] < tb ? w.t_next[a] : tb;
       if (t_out > t) {
         visit(t, d_[std::size_t(idx)]);
         t = t_out;
       }
       if (!(t < tb)) return;
-      c[a] += step[a];
-      if (c[a] < lo[a] || c[a] > hi[a]) return;  // rounding: the rest is this cell's (visited)
-      idx += step[a] * stride[a];
-      t_next[a] += t_delta[a];
+      w.c[a] += w.step[a];
+      if (w.c[a] < lo[a] || w.c[a] > hi[a]) return;  // rounding: the rest is this cell's
+      idx += w.step[a] * stride[a];
+      w.t_next[a] += w.t_delta[a];
     }
   }
 
@@ -265,33 +271,16 @@ class voxel_medium {
   void walk(const ray& r, float t0, float t1, const glm::vec3& size, glm::ivec3 lo, glm::ivec3 hi,
             Visit&& visit) const {
     if (!(t1 > t0)) return;
-    glm::ivec3 c = cell_of(r.o + t0 * r.d, size, lo, hi);
-    glm::ivec3 step;
-    glm::vec3 t_next, t_delta;
-    for (int a = 0; a < 3; ++a) {
-      if (r.d[a] > 0.0f) {
-        step[a] = 1;
-        t_next[a] = (box_.lower[a] + float(c[a] + 1) * size[a] - r.o[a]) / r.d[a];
-        t_delta[a] = size[a] / r.d[a];
-      } else if (r.d[a] < 0.0f) {
-        step[a] = -1;
-        t_next[a] = (box_.lower[a] + float(c[a]) * size[a] - r.o[a]) / r.d[a];
-        t_delta[a] = -size[a] / r.d[a];
-      } else {
-        step[a] = 0;
-        t_next[a] = std::numeric_limits<float>::infinity();
-        t_delta[a] = 0.0f;
-      }
-    }
+    dda w(box_.lower, r, size, cell_of(r.o + t0 * r.d, size, lo, hi));
+    glm::ivec3& c = w.c;
     float t = t0;
     for (;;) {
-      const int a =
-          t_next.x < t_next.y ? (t_next.x < t_next.z ? 0 : 2) : (t_next.y < t_next.z ? 1 : 2);
-      const float t_out = std::min(t_next[a], t1);
+      const int a = w.axis();
+      const float t_out = std::min(w.t_next[a], t1);
       if (t_out > t && !visit(t, t_out, c)) return;
       t = std::max(t, t_out);
       if (!(t < t1)) return;
-      c[a] += step[a];
+      c[a] += w.step[a];
       if (c[a] < lo[a] || c[a] > hi[a]) {
         // rounding left the range before t1: the rest lies in the last cell's neighbour
         // (outside), whose σ is that of the clamped cell
@@ -299,7 +288,7 @@ class voxel_medium {
         visit(t, t1, c);
         return;
       }
-      t_next[a] += t_delta[a];
+      w.t_next[a] += w.t_delta[a];
     }
   }
 
