@@ -376,34 +376,59 @@ class integrator {
   template <typename Rec>
   glm::vec3 march(const ray& r, const extent& e, float t, smc::pcg32& rng, Rec& rec, path_stats& st,
                   int bounce) const {
-    if (!(t < e.t1)) return march_exit(r, e, rng, rec, st, bounce);
-    // the step's σ: the medium's, or the voxel run's at t (an empty run is passed whole)
-    float sigma = scene_.sigma_t, t_end = e.t1;
-    if (voxels_) {
-      const auto run = voxels_->run_at(r, t, e.t1);
-      sigma = run.sigma;
-      t_end = run.t_end;
-      if (!(sigma > 0.0f)) return march(r, e, t_end, rng, rec, st, bounce);
-    }
-    const float len = std::min(settings_.optical_step / sigma, t_end - t);
-    const float k_t = std::exp(-sigma * len);
-    const float k_s = (1.0f - k_t) * scene_.albedo;
-    const glm::vec3 x =
-        r.o + (t + std::min(truncated_exp_sample(rng, 1.0f - k_t, sigma), len)) * r.d;
-    const glm::vec4 u{rng.next_float(), rng.next_float(), rng.next_float(), rng.next_float()};
-    const auto s = step_.begin(x, r.d, k_t, k_s, phase_, u);
-    note(st, s);
-    // the sun's share of k_s·L_i, at the step's point (x ∝ σ e^{-σ s} on the step)
-    glm::vec3 L_sun(0.0f);
-    if (sun_ && k_s > 0.0f && bounce < settings_.max_bounces)
-      L_sun = k_s * sun_event(x, -r.d, phase_, rng);
+    // Steps along the ray in a loop, kept (up to kMarchBatch, then one recursion for the rest)
+    // until the radiance behind them is known; then recorded and valued backwards, as the
+    // recursion over single steps would (the same draws and records, in the same order),
+    // without a stack frame per step (a dense voxel medium takes hundreds of steps per ray).
+    typename smc::step_estimator<Strategy>::sample steps[kMarchBatch];
+    glm::vec3 sun[kMarchBatch];
+    int n = 0;
     glm::vec3 L(0.0f);
-    if (!s.scattered)
-      L = march(r, e, t + len, rng, rec, st, bounce);
-    else if (bounce < settings_.max_bounces)
-      L = march_ray({x, s.direction()}, rng, rec, st, bounce + 1);
-    step_.record(s, L, rec);
-    return step_.value(s, L) + L_sun;
+    for (;;) {
+      if (!(t < e.t1)) {
+        L = march_exit(r, e, rng, rec, st, bounce);
+        break;
+      }
+      if (n == kMarchBatch) {
+        L = march(r, e, t, rng, rec, st, bounce);
+        break;
+      }
+      // the step's σ: the medium's, or the voxel run's at t (an empty run is passed whole)
+      float sigma = scene_.sigma_t, t_end = e.t1;
+      if (voxels_) {
+        const auto run = voxels_->run_at(r, t, e.t1);
+        sigma = run.sigma;
+        t_end = run.t_end;
+        if (!(sigma > 0.0f)) {
+          t = t_end;
+          continue;
+        }
+      }
+      const float len = std::min(settings_.optical_step / sigma, t_end - t);
+      const float k_t = std::exp(-sigma * len);
+      const float k_s = (1.0f - k_t) * scene_.albedo;
+      const glm::vec3 x =
+          r.o + (t + std::min(truncated_exp_sample(rng, 1.0f - k_t, sigma), len)) * r.d;
+      const glm::vec4 u{rng.next_float(), rng.next_float(), rng.next_float(), rng.next_float()};
+      const auto s = step_.begin(x, r.d, k_t, k_s, phase_, u);
+      note(st, s);
+      // the sun's share of k_s·L_i, at the step's point (x ∝ σ e^{-σ s} on the step)
+      sun[n] = glm::vec3(0.0f);
+      if (sun_ && k_s > 0.0f && bounce < settings_.max_bounces)
+        sun[n] = k_s * sun_event(x, -r.d, phase_, rng);
+      steps[n++] = s;
+      if (s.scattered) {
+        if (bounce < settings_.max_bounces)
+          L = march_ray({x, s.direction()}, rng, rec, st, bounce + 1);
+        break;
+      }
+      t += len;
+    }
+    for (int i = n - 1; i >= 0; --i) {
+      step_.record(steps[i], L, rec);
+      L = step_.value(steps[i], L) + sun[i];
+    }
+    return L;
   }
 
   // C: the ray control variate (smc::ray_estimator) on the medium segment. beta is the factor
@@ -480,6 +505,8 @@ class integrator {
     return policy;
   }
 
+  // Ray-marching steps kept per stack frame (march()).
+  static constexpr int kMarchBatch = 32;
   // New rays leave a surface this far along its normal (the scenes are of unit scale).
   static constexpr float kSurfaceOffset = 1e-4f;
 
