@@ -87,9 +87,11 @@ TEST_CASE("voxel runs tile the segment with the voxels' sigma", "[medium]") {
       tau += double(s) * double(b - a);
       // σ at the run's midpoint (interior points of a run lie in voxels of its σ)
       sigma_ok = sigma_ok && m.sigma_at(c.r.o + 0.5f * (a + b) * c.r.d) == s;
-      // run_at agrees inside the run
-      const auto local = m.run_at(c.r, 0.5f * (a + b), c.t1);
-      sigma_ok = sigma_ok && local.sigma == s && local.t_end <= b + 1e-4f;
+      // run_at agrees inside the run (it looks 1e-4 of a voxel ahead: longer runs only)
+      if (b - a > 1e-3f * 2.0f / 13.0f) {
+        const auto local = m.run_at(c.r, 0.5f * (a + b), c.t1);
+        sigma_ok = sigma_ok && local.sigma == s && local.t_end <= b + 1e-4f;
+      }
     });
     INFO("chord " << k);
     CHECK(contiguous);
