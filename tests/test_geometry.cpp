@@ -2,6 +2,7 @@
 // and spheres; light sampling follows light_pdf_area (z-test of E[1/p] = total area, χ² of
 // the light choice); bad shapes are refused without leaving a light behind.
 #include "geometry.hpp"
+#include "scene.hpp"
 
 #include "statistics.hpp"
 
@@ -11,6 +12,7 @@
 #include <glm/geometric.hpp>
 
 #include <cmath>
+#include <memory>
 #include <stdexcept>
 #include <vector>
 
@@ -35,6 +37,46 @@ TEST_CASE("rays hit quads, meshes and spheres where they are", "[geometry]") {
   CHECK_FALSE(g.intersect({{0, 0, -1}, {0, 0, -1}}, 1.4f, h));  // t_max before it
   CHECK_FALSE(g.intersect({{5, 5, 5}, {0, 0, -1}}, 100.0f, h));
   CHECK(g.unoccluded({{5, 5, 5}, {0, 0, -1}}, 100.0f));
+}
+
+TEST_CASE("thin panes are crossed, multiplying what crosses them, and opaque surfaces block",
+          "[geometry]") {
+  world w;  // the medium's box [-1, 1]^3
+  auto g = std::make_shared<geometry>();
+  material red, blue;
+  red.transmittance = {0.9f, 0.2f, 0.1f};
+  blue.transmittance = {0.1f, 0.3f, 0.8f};
+  const auto a = g->add_material(red), b = g->add_material(blue);
+  const auto opaque = g->add_material({glm::vec3(0.5f), glm::vec3(0.0f)});
+  g->add_quad({-1.5f, -1, -1}, {0, 2, 0}, {0, 0, 2}, a);   // x = -1.5, before the medium
+  g->add_quad({1.2f, -1, -1}, {0, 2, 0}, {0, 0, 2}, b);    // x = 1.2, after it
+  g->add_quad({3, -1, -1}, {0, 2, 0}, {0, 0, 2}, opaque);  // x = 3
+  g->commit();
+  REQUIRE(g->pane_count() == 2);
+  w.surfaces = g;
+  const ray r{{-3, 0.1f, 0.2f}, {1, 0, 0}};  // the medium is t ∈ [2, 4]
+  surface_hit h;
+  glm::vec3 front(1.0f), back(1.0f);
+  REQUIRE(w.intersect(r, h, front, back, 3.0f));
+  CHECK(h.t == Approx(6.0f));
+  CHECK(h.material == opaque);
+  CHECK(glm::length(front - red.transmittance) <= 1e-6f);
+  CHECK(glm::length(back - blue.transmittance) <= 1e-6f);
+  CHECK(glm::length(w.visibility(r, 5.9f) - red.transmittance * blue.transmittance) <= 1e-6f);
+  CHECK(glm::length(w.visibility(r, 1.4f) - glm::vec3(1.0f)) <= 1e-6f);  // before any pane
+  CHECK(w.visibility(r, 7.0f) == glm::vec3(0.0f));                       // the opaque quad
+  // from the far side: the same panes in the other order, nothing behind the origin counted
+  const ray back_ray{{2.5f, 0.1f, 0.2f}, {-1, 0, 0}};  // between the blue pane and the wall
+  glm::vec3 f2(1.0f), b2(1.0f);
+  CHECK_FALSE(w.intersect(back_ray, h, f2, b2, 2.5f));  // escapes past the red pane
+  CHECK(glm::length(f2 * b2 - red.transmittance * blue.transmittance) <= 1e-6f);
+  // a pane neither reflects nor emits, and transmits at most everything
+  material bad = red;
+  bad.reflectance = glm::vec3(0.5f);
+  CHECK_THROWS_AS(g->add_material(bad), std::invalid_argument);
+  bad = red;
+  bad.transmittance.x = 1.5f;
+  CHECK_THROWS_AS(g->add_material(bad), std::invalid_argument);
 }
 
 TEST_CASE("light samples follow light_pdf_area", "[geometry]") {

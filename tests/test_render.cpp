@@ -75,6 +75,19 @@ seed_study study(const world& scene, const char* strategy, estimator_kind kind, 
   return s;
 }
 
+// Bidirectional path tracing (no cache) against plain free-flight MC: the t-test on the image
+// mean, with more passes than the cached strategies get (both are cheap), so that a bias of
+// about 1 % of the mean is found (on the window scene, 3 % off the weights of every technique
+// but s = 1 moved the mean 1.7 %: t = -3.9 at 16 + 8 runs of 512 passes, -7.8 at these counts).
+void check_bdpt(const world& scene, std::uint64_t seed0, int runs = 8) {
+  const seed_study ref = study(scene, "mc", estimator_kind::free_flight, 2 * runs, 1024, seed0);
+  const seed_study s = study(scene, "mc", estimator_kind::bdpt, runs, 1024, seed0 + 100);
+  const double se = std::sqrt(s.se * s.se + ref.se * ref.se);
+  const double t = (s.mean - ref.mean) / se;
+  INFO(scene.name << ": bdpt mean " << s.mean << " ref " << ref.mean << " se " << se);
+  CHECK(smc_test::student_t_two_sided(t, s.dof) >= smc_test::test_alpha);
+}
+
 }  // namespace
 
 TEST_CASE("albedo 0: every estimate is the analytic chord formula", "[render]") {
@@ -179,6 +192,7 @@ TEST_CASE("every estimator x strategy is unbiased against the reference", "[rend
                                   << " mean " << s.mean << " ref " << ref.mean << " se " << se);
         CHECK(smc_test::student_t_two_sided(t, s.dof) >= smc_test::test_alpha);
       }
+  check_bdpt(scene, 2500);  // the background only: camera subpaths alone
 }
 
 TEST_CASE("one thread and a fixed seed give the same image twice", "[render]") {
@@ -310,6 +324,7 @@ TEST_CASE("two-lights: every estimator x strategy is unbiased against plain MC",
                                   << " ref " << ref.mean << " se " << se);
         CHECK(smc_test::student_t_two_sided(t, s.dof) >= smc_test::test_alpha);
       }
+  check_bdpt(scene, 4500);
 }
 
 // The cloud (docs/scenes.md): voxel densities (delta tracking, ratio-tracked sun rays, voxel
@@ -332,6 +347,61 @@ TEST_CASE("cloud: every estimator x strategy is unbiased against plain MC", "[re
   for (const char* strategy : {"is0_cv2", "is1_cv2"}) {
     check(strategy, estimator_kind::free_flight, true);
     check(strategy, estimator_kind::ray_cv, true);
+  }
+  check_bdpt(scene, 6500);  // the sun (camera subpaths) and voxel transmittance in joins
+}
+
+// The window (docs/scenes.md): a closed room, light only through thin coloured panes from an
+// emitter outside the medium.
+TEST_CASE("window: every estimator x strategy and bdpt are unbiased against plain MC", "[render]") {
+  const world scene = load_scene("window");
+  REQUIRE(scene.surfaces->pane_count() == 9);
+  REQUIRE(scene.surfaces->light_count() == 1);
+  const seed_study ref = study(scene, "mc", estimator_kind::free_flight, 8, 256, 7000);
+  for (estimator_kind kind : kEstimators)
+    for (const char* strategy : kStrategies) {
+      const seed_study s = study(scene, strategy, kind, 4, 64, 8000);
+      const double se = std::sqrt(s.se * s.se + ref.se * ref.se);
+      const double t = (s.mean - ref.mean) / se;
+      INFO(estimator_name(kind) << " " << strategy << " mean " << s.mean << " ref " << ref.mean
+                                << " se " << se);
+      CHECK(smc_test::student_t_two_sided(t, s.dof) >= smc_test::test_alpha);
+    }
+  check_bdpt(scene, 8500, 16);
+}
+
+TEST_CASE("bdpt refuses a cache strategy", "[render]") {
+  const world scene = load_scene("window");
+  CHECK_THROWS_AS(render_session(scene, small("is1_cv2", estimator_kind::bdpt, 1)),
+                  std::invalid_argument);
+}
+
+TEST_CASE("an emitter seen through two panes is its emission times their transmittances",
+          "[render]") {
+  // the medium far off the view: every estimator (and bdpt's s = 0 technique, weight 1 for a
+  // directly seen light) returns τ_1·τ_2·L_e exactly
+  const world scene = parse_scene(R"({
+      "camera": { "eye": [0, 0, 4], "look_at": [0, 0, 0], "up": [0, 1, 0], "fov": 10 },
+      "medium": { "box": { "min": [5, 5, 5], "max": [6, 6, 6] }, "sigma_t": 1, "albedo": 0.5 },
+      "background": { "constant": [0, 0, 0] },
+      "materials": { "light": { "emission": [2, 3, 4] },
+                     "amber": { "transmittance": [0.9, 0.6, 0.2] } },
+      "shapes": [
+        { "type": "quad", "material": "light", "corner": [-2, -2, -1], "edge0": [4, 0, 0],
+          "edge1": [0, 4, 0] },
+        { "type": "quad", "material": "amber", "corner": [-2, -2, 1], "edge0": [4, 0, 0],
+          "edge1": [0, 4, 0] },
+        { "type": "window", "corner": [-2, -2, 2], "edge0": [4, 0, 0], "edge1": [0, 4, 0],
+          "panes": [[[0.5, 0.5, 0.5], [0.5, 0.5, 0.5]], [[0.5, 0.5, 0.5], [0.5, 0.5, 0.5]]] } ] })",
+                                  ".", "inline");
+  const glm::vec3 expected = glm::vec3(2, 3, 4) * glm::vec3(0.9f, 0.6f, 0.2f) * 0.5f;
+  for (estimator_kind kind : {estimator_kind::free_flight, estimator_kind::ray_march,
+                              estimator_kind::ray_cv, estimator_kind::bdpt}) {
+    const image img = render_spp(scene, small("mc", kind, 2, 8), 2);
+    float worst = 0.0f;
+    for (const auto& p : img.pixels) smc_test::keep_worst(worst, glm::length(p - expected));
+    INFO(estimator_name(kind));
+    CHECK(worst <= 1e-5f);
   }
 }
 
@@ -401,6 +471,36 @@ TEST_CASE("scene files: every error names the file and the value", "[render]") {
                      R"(, "materials": { "m": {} }, "shapes": [ { "type": "quad", "material": "m",
                          "corner": [0,0,0], "edge0": [1,0,0], "edge1": [2,0,0] } ] })"),
              Catch::Contains("non-empty"));
+  // thin panes: outside the medium's interior, quads or windows only, filters only
+  CHECK_THAT(message("{ " + medium +
+                     R"(, "materials": { "p": { "transmittance": [0.5, 0.5, 0.5] } },
+                         "shapes": [ { "type": "quad", "material": "p", "corner": [0,-1,-1],
+                         "edge0": [0,2,0], "edge1": [0,0,2] } ] })"),
+             Catch::Contains("a pane must lie on or beyond a face of the medium's box"));
+  CHECK_THAT(message("{ " + medium +
+                     R"(, "materials": { "p": { "transmittance": [0.5, 0.5, 0.5] } },
+                         "shapes": [ { "type": "sphere", "material": "p", "centre": [3,0,0],
+                         "radius": 0.5 } ] })"),
+             Catch::Contains("a pane (transmittance) must be a quad or a window"));
+  CHECK_THAT(message("{ " + medium +
+                     R"(, "materials": { "p": { "transmittance": [0.5, 0.5, 0.5],
+                         "reflectance": [0.5, 0.5, 0.5] } } })"),
+             Catch::Contains("neither reflects nor emits"));
+  CHECK_THAT(
+      message("{ " + medium + R"(, "materials": { "p": { "transmittance": [1.5, 0.5, 0.5] } } })"),
+      Catch::Contains("transmittance must be in [0, 1]"));
+  CHECK_THAT(message("{ " + medium +
+                     R"(, "shapes": [ { "type": "window", "corner": [-1,-1,-1], "edge0": [0,2,0],
+                         "edge1": [0,0,2], "panes": [[[0.5,0.5,0.5]], []] } ] })"),
+             Catch::Contains("shapes[0]: panes: every row must hold 1 colours"));
+  CHECK_THAT(message("{ " + medium +
+                     R"(, "shapes": [ { "type": "window", "corner": [-1,-1,-1], "edge0": [0,2,0],
+                         "edge1": [0,0,2], "panes": [[[0.5,0.5,0.5], [0,0,0]]] } ] })"),
+             Catch::Contains("shapes[0].panes[0][1]: a pane's transmittance must not be 0"));
+  CHECK_THAT(message("{ " + medium +
+                     R"(, "shapes": [ { "type": "window", "corner": [0,-1,-1], "edge0": [0,2,0],
+                         "edge1": [0,0,2], "panes": [[[0.5,0.5,0.5]]] } ] })"),
+             Catch::Contains("a window must lie on or beyond a face of the medium's box"));
   CHECK_THAT(message("{ " + medium + R"(, "camera": { "fov": "wide" } })"),
              Catch::Contains("fov must be a number"));
   CHECK_THROWS_WITH(load_scene("no-such-scene"), Catch::Contains("unknown scene"));

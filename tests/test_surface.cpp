@@ -84,16 +84,53 @@ TEMPLATE_TEST_CASE("surface estimates are unbiased while the cache learns", "[su
   }
 }
 
-TEST_CASE("the surface control variate lowers the variance of importance sampling alone",
-          "[surface]") {
+TEST_CASE("product sampling and the surface control variate each lower the variance", "[surface]") {
+  // sampling the cache × the Lambertian factor (surface_view) against the cosine alone on the
+  // step field, and on the smooth field with multiplicative noise (which no control variate
+  // removes) the control variate on top of it. Measured at these seeds: step 3.55 (cosine) →
+  // 1.42; smooth 4.38 → 3.74 (cv1), 3.72 (cv2). The whole-sphere cache mixture that product
+  // sampling replaced gave 5.86 on the step field and 16.7 → 7.2 on the smooth one.
   const glm::dvec3 exact = smc_test::exact_integral(field_kind::smooth, cosine_lobe{kNormal}, kWo);
-  double v_cv0 = 0.0, v_cv1 = 0.0, v_cv2 = 0.0;
+  const glm::dvec3 step =
+      smc_test::exact_integral(field_kind::hemisphere, cosine_lobe{kNormal}, kWo);
+  double v_is0 = 0.0, v_is1 = 0.0, v_cv0 = 0.0, v_cv1 = 0.0, v_cv2 = 0.0;
+  run_surface<is0_cv0>(field_kind::hemisphere, 100000, 7, 0.3f, step, &v_is0);
+  run_surface<is1_cv0>(field_kind::hemisphere, 100000, 7, 0.3f, step, &v_is1);
   run_surface<is1_cv0>(field_kind::smooth, 100000, 7, 0.3f, exact, &v_cv0);
   run_surface<is1_cv1>(field_kind::smooth, 100000, 7, 0.3f, exact, &v_cv1);
   run_surface<is1_cv2>(field_kind::smooth, 100000, 7, 0.3f, exact, &v_cv2);
-  INFO("variance per estimate: cv0 " << v_cv0 << " cv1 " << v_cv1 << " cv2 " << v_cv2);
-  CHECK(v_cv1 < 0.5 * v_cv0);
-  CHECK(v_cv2 < 0.5 * v_cv0);
+  INFO("variance per estimate, step field: is0_cv0 "
+       << v_is0 << " is1_cv0 " << v_is1 << "; smooth field: is1 cv0 " << v_cv0 << " cv1 " << v_cv1
+       << " cv2 " << v_cv2);
+  CHECK(v_is1 < 0.5 * v_is0);
+  CHECK(v_cv1 < 0.9 * v_cv0);
+  CHECK(v_cv2 < 0.9 * v_cv0);
+}
+
+TEST_CASE("a surface view spends no cache sample on cells centred below the surface", "[surface]") {
+  radiance_cache<glm::vec3> cache(test_config());
+  const surface_estimator<is1_cv2> est(cache, 0.25f);
+  immediate_recorder<> rec(cache);
+  const surface_lobe lobe{kNormal};
+  const glm::vec3 x(0.3f, -0.4f, 0.2f);
+  pcg32 rng(77, 5);
+  for (int i = 0; i < 50000; ++i) {  // a field bright below the surface too
+    const auto v = est.view(near_point(rng, x, 0.05f), kWo, lobe);
+    const auto s = est.begin(x, v, est.integral(v), next3(rng));
+    est.record(s, smc_test::field(field_kind::smooth, s.direction()) + glm::vec3(1.0f), rec);
+  }
+  const auto view = est.view(x, kWo, lobe);
+  REQUIRE_FALSE(view.leaf().uniform());
+  REQUIRE(view.defensive() == 0.25f);
+  // u.x ≥ ε: the product component only
+  std::uint64_t below = 0;
+  for (int i = 0; i < 100000; ++i) {
+    const glm::vec3 u(0.25f + 0.75f * rng.next_float(), rng.next_float(), rng.next_float());
+    const auto d = view.sample(u);
+    const glm::vec2 centre = sample_cell_st(d.cell, view.leaf().shape(), glm::vec2(0.5f));
+    below += !(glm::dot(kNormal, st_to_direction(centre)) > 0.0f);
+  }
+  CHECK(below == 0);
 }
 
 TEST_CASE("a surface view's pdf(w) is the density its sample() draws with, and g/p has mean G",

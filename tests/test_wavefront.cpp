@@ -109,6 +109,7 @@ TEST_CASE("free flight: the wavefront recipe records exactly what the recursion 
   smc::radiance_cache<glm::vec3> a(config(scene)), b(config(scene));
   integrator_settings set;
   set.kind = estimator_kind::free_flight;
+  set.roulette_depth = 1 << 30;  // the recipe weights by α at every collision, no roulette
   const integrator<smc::is1_cv2> recursive(scene, a, set);
   const smc::inscatter_estimator<smc::is1_cv2> est(b, set.defensive);
   smc::immediate_recorder<> ra(a), rb(b);

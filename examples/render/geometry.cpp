@@ -15,7 +15,7 @@ namespace {
 constexpr float kPi = smc::pi;
 float luminance(const glm::vec3& c) { return (c.x + c.y + c.z) / 3.0f; }
 
-RTCRay to_embree(const ray& r, float t_max) {
+RTCRay to_embree(const ray& r, float t_max, float t_min = 0.0f) {
   RTCRay e;
   e.org_x = r.o.x;
   e.org_y = r.o.y;
@@ -23,7 +23,7 @@ RTCRay to_embree(const ray& r, float t_max) {
   e.dir_x = r.d.x;
   e.dir_y = r.d.y;
   e.dir_z = r.d.z;
-  e.tnear = 0.0f;
+  e.tnear = t_min;
   e.tfar = t_max;
   e.time = 0.0f;
   e.mask = ~0u;
@@ -33,16 +33,16 @@ RTCRay to_embree(const ray& r, float t_max) {
 }
 }  // namespace
 
-// The nearest t > 0 where r meets the sphere, or +inf: |o + t d - c|² = R² with d unit gives
-// t = -b ± sqrt(b² - (|oc|² - R²)).
-float geometry::sphere_hit(const sphere& s, const ray& r) {
+// The nearest t > t_min where r meets the sphere, or +inf: |o + t d - c|² = R² with d unit
+// gives t = -b ± sqrt(b² - (|oc|² - R²)).
+float geometry::sphere_hit(const sphere& s, const ray& r, float t_min) {
   const glm::vec3 oc = r.o - s.centre;
   const float b = glm::dot(oc, r.d);
   const float disc = b * b - (glm::dot(oc, oc) - s.radius * s.radius);
   if (!(disc >= 0.0f)) return std::numeric_limits<float>::infinity();
   const float root = std::sqrt(disc);
-  const float t = -b - root > 0.0f ? -b - root : -b + root;
-  return t > 0.0f ? t : std::numeric_limits<float>::infinity();
+  const float t = -b - root > t_min ? -b - root : -b + root;
+  return t > t_min ? t : std::numeric_limits<float>::infinity();
 }
 
 struct geometry::embree_state {
@@ -68,7 +68,12 @@ std::uint32_t geometry::add_material(const material& m) {
       throw std::invalid_argument("material: reflectance must be in [0, 1)");
     if (!(m.emission[c] >= 0.0f && std::isfinite(m.emission[c])))
       throw std::invalid_argument("material: emission must be finite and >= 0");
+    if (!(m.transmittance[c] >= 0.0f && m.transmittance[c] <= 1.0f))
+      throw std::invalid_argument("material: transmittance must be in [0, 1]");
   }
+  if (m.filters() && (m.reflects() || m.emits()))
+    throw std::invalid_argument(
+        "material: a pane (transmittance) neither reflects nor emits (thin filters only)");
   materials_.push_back(m);
   return std::uint32_t(materials_.size() - 1);
 }
@@ -113,6 +118,7 @@ void geometry::add_triangles(const std::vector<glm::vec3>& positions,
   if (id != meshes_.size()) throw std::logic_error("Embree: unexpected geometry id");
   meshes_.push_back(std::move(me));
   triangles_ += triangles.size();
+  if (materials_[m].filters()) ++panes_;
 }
 
 void geometry::add_mesh(const std::vector<glm::vec3>& positions,
@@ -150,6 +156,7 @@ void geometry::add_sphere(const glm::vec3& centre, float radius, std::uint32_t m
         add_emitter({emitter::kind::sphere, centre, glm::vec3(radius, 0.0f, 0.0f), glm::vec3(0.0f),
                      materials_[m].emission, 4.0f * kPi * radius * radius, 0.0f});
   spheres_.push_back({centre, radius, m, light});
+  if (materials_[m].filters()) ++panes_;
 }
 
 void geometry::commit() {
@@ -166,18 +173,18 @@ void geometry::commit() {
   committed_ = true;
 }
 
-bool geometry::intersect(const ray& r, float t_max, surface_hit& hit) const {
+bool geometry::intersect(const ray& r, float t_max, surface_hit& hit, float t_min) const {
   bool found = false;
   float best = t_max;
   if (triangles_ > 0) {
     RTCIntersectContext ctx;
     rtcInitIntersectContext(&ctx);
     RTCRayHit rh;
-    rh.ray = to_embree(r, t_max);
+    rh.ray = to_embree(r, t_max, t_min);
     rh.hit.geomID = RTC_INVALID_GEOMETRY_ID;
     rh.hit.instID[0] = RTC_INVALID_GEOMETRY_ID;
     rtcIntersect1(embree_->scene, &ctx, &rh);
-    if (rh.hit.geomID != RTC_INVALID_GEOMETRY_ID && rh.ray.tfar > 0.0f) {
+    if (rh.hit.geomID != RTC_INVALID_GEOMETRY_ID && rh.ray.tfar > t_min) {
       const mesh& me = meshes_[rh.hit.geomID];
       best = rh.ray.tfar;
       hit.t = best;
@@ -188,7 +195,7 @@ bool geometry::intersect(const ray& r, float t_max, surface_hit& hit) const {
     }
   }
   for (const sphere& s : spheres_) {
-    const float t = sphere_hit(s, r);
+    const float t = sphere_hit(s, r, t_min);
     if (!(t < best)) continue;
     best = t;
     hit.t = t;
@@ -204,7 +211,7 @@ bool geometry::intersect(const ray& r, float t_max, surface_hit& hit) const {
 bool geometry::unoccluded(const ray& r, float t_max) const {
   // any hit ends the query (Embree's occlusion test), not the closest one
   for (const sphere& s : spheres_)
-    if (sphere_hit(s, r) < t_max) return false;
+    if (sphere_hit(s, r, 0.0f) < t_max) return false;
   if (triangles_ == 0) return true;
   RTCIntersectContext ctx;
   rtcInitIntersectContext(&ctx);

@@ -1,5 +1,6 @@
 // The surfaces of a scene: triangle meshes and quads in an Embree BVH (Debian libembree-dev),
-// analytic spheres, each with a material (diffuse reflectance, emission). Lights are the
+// analytic spheres, each with a material (diffuse reflectance, emission, or a thin coloured
+// pane's transmittance). Lights are the
 // emitting shapes: paths hit them (implicit sampling, as in the paper's Figure 4) and, as an
 // option, next-event estimation samples a point on them (area measure, sample_light).
 #pragma once
@@ -19,6 +20,12 @@ namespace render {
 struct material {
   glm::vec3 reflectance{0.0f};  // diffuse (Lambertian) albedo ρ, per channel in [0, 1)
   glm::vec3 emission{0.0f};     // radiance leaving the front side (quads) or the outside (spheres)
+  // a thin pane (no reflection, no refraction): radiance crossing it, either way, is multiplied
+  // by this; rays pass straight through (world::intersect, world::visibility)
+  glm::vec3 transmittance{0.0f};
+  bool filters() const {
+    return transmittance.x > 0.0f || transmittance.y > 0.0f || transmittance.z > 0.0f;
+  }
   bool emits() const { return emission.x > 0.0f || emission.y > 0.0f || emission.z > 0.0f; }
   bool reflects() const {
     return reflectance.x > 0.0f || reflectance.y > 0.0f || reflectance.z > 0.0f;
@@ -59,8 +66,8 @@ class geometry {
   // Builds the BVH; call once after adding shapes, before any query.
   void commit();
 
-  // The closest hit with t ∈ (0, t_max); thread-safe after commit().
-  bool intersect(const ray& r, float t_max, surface_hit& hit) const;
+  // The closest hit with t ∈ (t_min, t_max), panes included; thread-safe after commit().
+  bool intersect(const ray& r, float t_max, surface_hit& hit, float t_min = 0.0f) const;
   // True if nothing blocks the segment r.o + t·r.d, t ∈ (0, t_max).
   bool unoccluded(const ray& r, float t_max) const;
 
@@ -68,6 +75,8 @@ class geometry {
   std::size_t triangle_count() const { return triangles_; }
   std::size_t sphere_count() const { return spheres_.size(); }
   bool empty() const { return triangles_ == 0 && spheres_.empty(); }
+  // Shapes of a pane material (their crossings are looked for; without any, unoccluded()).
+  std::size_t pane_count() const { return panes_; }
 
   // Emitters: a point on them ∝ emitted power (area × mean emission), from u ∈ [0, 1)³.
   std::size_t light_count() const { return lights_.size(); }
@@ -94,7 +103,7 @@ class geometry {
     float area;
     float cdf;  // the light choice: CDF over lights ∝ power
   };
-  static float sphere_hit(const sphere& s, const ray& r);
+  static float sphere_hit(const sphere& s, const ray& r, float t_min);
   std::int32_t add_emitter(const emitter& e);
   void add_triangles(const std::vector<glm::vec3>& positions,
                      const std::vector<glm::uvec3>& triangles, std::uint32_t material,
@@ -106,7 +115,7 @@ class geometry {
   std::vector<mesh> meshes_;  // by Embree geometry id
   std::vector<sphere> spheres_;
   std::vector<emitter> lights_;
-  std::size_t triangles_ = 0;
+  std::size_t triangles_ = 0, panes_ = 0;
   bool committed_ = false;
 };
 

@@ -27,11 +27,15 @@
 // runs. The sun (a directional light) is sampled at every vertex, like NEE, never hit. The
 // phase function is the scene's Henyey-Greenstein g (isotropic at 0); settings.phase_aware
 // switches the in-scatter and ray control variates to their phase-weighted forms.
+// Thin panes (scene.hpp) are crossed by rays and shadow rays, multiplying what they carry.
+// bdpt: bidirectional path tracing (bdpt.hpp), no cache (strategy mc), for comparisons.
 // Paths are cut after max_bounces scattering events (1000 by default: never reached in the
 // scenes, documented as the only approximation).
 #pragma once
 
+#include "bdpt.hpp"
 #include "scene.hpp"
+#include "tracing.hpp"
 
 #include <smc/estimator.hpp>
 #include <smc/random.hpp>
@@ -48,13 +52,21 @@
 
 namespace render {
 
-enum class estimator_kind { free_flight, ray_march, ray_cv };
+enum class estimator_kind { free_flight, ray_march, ray_cv, bdpt };
 enum class splitting_kind { roulette, efficiency };
 
 inline const char* estimator_name(estimator_kind k) {
-  return k == estimator_kind::free_flight
-             ? "free-flight"
-             : (k == estimator_kind::ray_march ? "ray-march" : "ray-cv");
+  switch (k) {
+    case estimator_kind::free_flight:
+      return "free-flight";
+    case estimator_kind::ray_march:
+      return "ray-march";
+    case estimator_kind::bdpt:
+      return "bdpt";
+    case estimator_kind::ray_cv:
+    default:
+      return "ray-cv";
+  }
 }
 inline bool parse_estimator(const std::string& s, estimator_kind& k) {
   if (s == "free-flight")
@@ -63,6 +75,8 @@ inline bool parse_estimator(const std::string& s, estimator_kind& k) {
     k = estimator_kind::ray_march;
   else if (s == "ray-cv")
     k = estimator_kind::ray_cv;
+  else if (s == "bdpt")
+    k = estimator_kind::bdpt;
   else
     return false;
   return true;
@@ -88,6 +102,9 @@ struct integrator_settings {
   // the in-scatter estimates' control variate c_k·Φ(ω_o, ω_k) (smc::inscatter_estimator): for
   // anisotropic phase functions (method.md, "Anisotropy")
   bool phase_aware = false;
+  // free flight: from this many collisions on, Russian roulette (continue with probability α)
+  // ends paths that only absorption would end (a closed room)
+  int roulette_depth = 8;
   int max_bounces = 1000;
 };
 
@@ -98,20 +115,6 @@ struct pixel_guide {
   float variance = 0.0f;  // 0: unknown (the roulette policy is used)
   float cost = 1.0f;
   float continuation_cost = 1.0f;
-};
-
-// Per-thread counters, merged after each pass.
-struct path_stats {
-  std::uint64_t paths = 0;
-  std::uint64_t vertices = 0;  // estimator queries (collisions, steps, forced scatterings)
-  std::uint64_t segments = 0;  // ray-cv: segments estimated (camera rays included)
-  float max_weight = 0.0f;     // largest Φ/p seen (the importance weight vs. the phase function)
-  void merge(const path_stats& o) {
-    paths += o.paths;
-    vertices += o.vertices;
-    segments += o.segments;
-    max_weight = std::max(max_weight, o.max_weight);
-  }
 };
 
 // Three uniform numbers in a fixed order (an estimator's u; function arguments would leave
@@ -140,9 +143,13 @@ class integrator {
         surface_(cache, s.surface_defensive),
         step_(cache, s.defensive),
         ray_(cache, ray_config(s)),
-        deep_(cache, ray_config(s, true)) {
+        deep_(cache, ray_config(s, true)),
+        bdpt_(scene, s.roulette_depth, s.max_bounces) {
     if (s.nee && s.kind == estimator_kind::ray_march)
       throw std::invalid_argument("next-event estimation: free-flight or ray-cv only");
+    if (s.kind == estimator_kind::bdpt && Strategy::uses_cache)
+      throw std::invalid_argument(
+          "bidirectional path tracing (bdpt) uses no cache: strategy mc only");
   }
 
   static smc::ray_cv_config ray_config(const integrator_settings& s, bool deep = false) {
@@ -167,6 +174,8 @@ class integrator {
         return free_flight(r, rng, rec, st, 0, 0.0f);
       case estimator_kind::ray_march:
         return march_ray(r, rng, rec, st, 0);
+      case estimator_kind::bdpt:
+        return bdpt_.radiance(r, rng, st);
       case estimator_kind::ray_cv:
       default:
         return ray_cv(r, rng, rec, st, 0, 1.0f, guide, 0.0f);
@@ -174,29 +183,9 @@ class integrator {
   }
 
  private:
-  // Where a ray leaves the medium: its closest surface (if any) and the medium part before it.
-  struct extent {
-    bool hit = false;
-    surface_hit surface;
-    bool medium = false;  // [t0, t1] is the medium segment, ending at the surface if it is nearer
-    float t0 = 0.0f, t1 = 0.0f;
-  };
-  extent trace_extent(const ray& r) const {
-    extent e;
-    e.hit = scene_.intersect(r, e.surface);
-    e.medium = scene_.clip(r, e.t0, e.t1);
-    if (e.hit && e.medium) {
-      e.t1 = std::min(e.t1, e.surface.t);
-      e.medium = e.t0 < e.t1;
-    }
-    return e;
-  }
-
-  // The free-flight distance along r from e.t0: analog in a homogeneous medium, delta tracking
-  // in a voxel one (+∞ or beyond e.t1: no collision before the medium ends).
+  extent trace_extent(const ray& r) const { return render::trace_extent(scene_, r); }
   float collision(const ray& r, const extent& e, smc::pcg32& rng) const {
-    if (voxels_) return voxels_->sample_collision(r, e.t0, e.t1, rng);
-    return e.t0 - std::log1p(-rng.next_float()) / scene_.sigma_t;
+    return sample_collision(scene_, r, e, rng);
   }
   // Distance ∝ σ e^{-σ t} on [0, len], with 1 - e^{-σ len} = one_minus_t.
   static float truncated_exp_sample(smc::pcg32& rng, float one_minus_t, float sigma) {
@@ -217,17 +206,8 @@ class integrator {
     ++st.vertices;
     st.max_weight = std::max(st.max_weight, s.weight());
   }
-  static float max_component(const glm::vec3& v) { return std::max(v.x, std::max(v.y, v.z)); }
-
-  // The transmittance of r.o + [0, dist]·r.d: e^{-σ_t · (its length inside the box)}, or in a
-  // voxel medium its ratio-tracking estimate (unbiased).
   float transmittance(const ray& r, float dist, smc::pcg32& rng) const {
-    float t0, t1;
-    if (!scene_.clip(r, t0, t1)) return 1.0f;
-    t1 = std::min(t1, dist);
-    if (!(t1 > t0)) return 1.0f;
-    if (voxels_) return voxels_->ratio_transmittance(r, t0, t1, rng);
-    return std::exp(-scene_.sigma_t * (t1 - t0));
+    return render::transmittance(scene_, r, dist, rng);
   }
 
   // The directional light at x for the lobe Φ(ω_o, ·): E·Φ(ω_o, ω_sun)·T toward it (a delta:
@@ -240,8 +220,9 @@ class integrator {
     if (!(f > 0.0f)) return glm::vec3(0.0f);
     const ray shadow{x, w};
     const float inf = std::numeric_limits<float>::infinity();
-    if (scene_.has_surfaces() && !scene_.surfaces->unoccluded(shadow, inf)) return glm::vec3(0.0f);
-    return scene_.sun.radiance * (f * transmittance(shadow, inf, rng));
+    const glm::vec3 vis = scene_.visibility(shadow, inf);
+    if (!(max_component(vis) > 0.0f)) return glm::vec3(0.0f);
+    return scene_.sun.radiance * vis * (f * transmittance(shadow, inf, rng));
   }
   // Every light sample of a vertex: the emitters' (with NEE) and the sun's (if any).
   template <typename Lobe, typename TracePdf>
@@ -267,9 +248,10 @@ class integrator {
     const float cos_l = -glm::dot(ls.normal, w), f = lobe.eval(wo, w);
     if (!(cos_l > 0.0f) || !(f > 0.0f)) return glm::vec3(0.0f);
     const ray shadow{x, w};
-    if (!scene_.surfaces->unoccluded(shadow, dist * (1.0f - 1e-4f))) return glm::vec3(0.0f);
+    const glm::vec3 vis = scene_.visibility(shadow, dist * (1.0f - 1e-4f));
+    if (!(max_component(vis) > 0.0f)) return glm::vec3(0.0f);
     const float p_light = ls.pdf_area * dist2 / cos_l;
-    return ls.emission * (f * transmittance(shadow, dist, rng) / (p_light + trace_pdf(w)));
+    return ls.emission * vis * (f * transmittance(shadow, dist, rng) / (p_light + trace_pdf(w)));
   }
   // The tracing technique's balance weight for emission hit at the end of r, which a vertex
   // traced with density trace_pdf (0: a camera ray, or no NEE: weight 1).
@@ -280,13 +262,20 @@ class integrator {
     return p_light > 0.0f ? trace_pdf / (trace_pdf + p_light) : 1.0f;
   }
 
-  // The radiance a ray brings from where it leaves the medium: the background, or the surface
-  // it hits (emission, and a diffuse bounce traced with probability continue_scale·ρ_max).
+  // The radiance a ray brings from where it leaves the medium, through the panes after it: the
+  // background, or the surface it hits (emission, and a diffuse bounce traced with probability
+  // continue_scale·ρ_max).
   template <typename Rec, typename Trace>
   glm::vec3 exit_radiance(const ray& r, const extent& e, float continue_scale, float trace_pdf,
                           smc::pcg32& rng, Rec& rec, path_stats& st, int bounce,
                           Trace&& trace) const {
-    if (!e.hit) return scene_.background(r.d);
+    if (!e.hit) return e.back * scene_.background(r.d);
+    return e.back * surface_radiance(r, e, continue_scale, trace_pdf, rng, rec, st, bounce, trace);
+  }
+  template <typename Rec, typename Trace>
+  glm::vec3 surface_radiance(const ray& r, const extent& e, float continue_scale, float trace_pdf,
+                             smc::pcg32& rng, Rec& rec, path_stats& st, int bounce,
+                             Trace&& trace) const {
     const surface_hit& h = e.surface;
     const material& m = scene_.surfaces->material_of(h.material);
     const float cos_o = -glm::dot(h.normal, r.d);
@@ -328,11 +317,17 @@ class integrator {
     return L + m.reflectance * (trace(ray{x, ps.direction}, q * ps.pdf) * (1.0f / q));
   }
 
-  // A: analog free flight; α·(G + (f - g)/p) at each collision.
+  // A: analog free flight; α·(G + (f - g)/p) at each collision, from roulette_depth
+  // collisions on α·G + (f - g)/p with probability α (Russian roulette on the residual).
   template <typename Rec>
   glm::vec3 free_flight(const ray& r, smc::pcg32& rng, Rec& rec, path_stats& st, int bounce,
                         float trace_pdf) const {
     const extent e = trace_extent(r);
+    return e.front * free_flight(r, e, rng, rec, st, bounce, trace_pdf);
+  }
+  template <typename Rec>
+  glm::vec3 free_flight(const ray& r, const extent& e, smc::pcg32& rng, Rec& rec, path_stats& st,
+                        int bounce, float trace_pdf) const {
     auto next = [&](const ray& child, float pdf) {
       return free_flight(child, rng, rec, st, bounce + 1, pdf);
     };
@@ -354,17 +349,21 @@ class integrator {
           x, -r.d, phase_, [&](const glm::vec3& w) { return phase_.pdf(-r.d, w); }, rng);
     }
     note(st, s);
+    const float a = scene_.albedo;
+    const bool roulette = bounce >= settings_.roulette_depth && a < 1.0f;
+    if (roulette && !(rng.next_float() < a)) return a * (s.G + direct);
     const glm::vec3 L = free_flight({x, s.direction()}, rng, rec, st, bounce + 1, s.pdf);
     inscatter_.record(s, L, rec);
-    return scene_.albedo * (inscatter_.value(s, L) + direct);
+    const glm::vec3 v = inscatter_.value(s, L);
+    return roulette ? a * (s.G + direct) + (v - s.G) : a * (v + direct);
   }
 
   // B: stochastic ray marching, one step estimate per step, recursively along the ray.
   template <typename Rec>
   glm::vec3 march_ray(const ray& r, smc::pcg32& rng, Rec& rec, path_stats& st, int bounce) const {
     const extent e = trace_extent(r);
-    if (!e.medium) return march_exit(r, e, rng, rec, st, bounce);
-    return march(r, e, e.t0, rng, rec, st, bounce);
+    if (!e.medium) return e.front * march_exit(r, e, rng, rec, st, bounce);
+    return e.front * march(r, e, e.t0, rng, rec, st, bounce);
   }
   template <typename Rec>
   glm::vec3 march_exit(const ray& r, const extent& e, smc::pcg32& rng, Rec& rec, path_stats& st,
@@ -437,6 +436,11 @@ class integrator {
   glm::vec3 ray_cv(const ray& r, smc::pcg32& rng, Rec& rec, path_stats& st, int bounce, float beta,
                    const pixel_guide& guide, float trace_pdf) const {
     const extent e = trace_extent(r);
+    return e.front * ray_cv(r, e, rng, rec, st, bounce, beta, guide, trace_pdf);
+  }
+  template <typename Rec>
+  glm::vec3 ray_cv(const ray& r, const extent& e, smc::pcg32& rng, Rec& rec, path_stats& st,
+                   int bounce, float beta, const pixel_guide& guide, float trace_pdf) const {
     auto next = [&](float scale) {
       return [&, scale](const ray& child, float pdf) {
         return ray_cv(child, rng, rec, st, bounce + 1, beta * scale, guide, pdf);
@@ -465,7 +469,7 @@ class integrator {
     const float T = seg.transmittance;
     glm::vec3 result =
         !e.hit
-            ? seg.base(scene_.background(r.d))
+            ? seg.base(e.back * scene_.background(r.d))
             : (T > 0.0f ? seg.base(exit_radiance(r, e, T, trace_pdf, rng, rec, st, bounce, next(T)))
                         : seg.base(glm::vec3(0.0f)));
     if (bounce >= settings_.max_bounces) return result;
@@ -520,6 +524,7 @@ class integrator {
   smc::surface_estimator<Strategy> surface_;  // with ε = surface_defensive
   smc::step_estimator<Strategy> step_;
   smc::ray_estimator<Strategy> ray_, deep_;  // the camera segment's, and the others'
+  bidirectional bdpt_;
 };
 
 }  // namespace render

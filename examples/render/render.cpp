@@ -45,11 +45,14 @@ int main(int argc, char** argv) {
       app.add_option("--time", time_budget, "render for this many seconds instead of --spp")
           ->check(CLI::PositiveNumber);
   spp_opt->excludes(time_opt);
-  app.add_option("--strategy", strategy, "mc (= is0_cv0) or is{0,1}_cv{0,1,2}")
-      ->check(
-          CLI::IsMember({"mc", "is0_cv0", "is0_cv1", "is0_cv2", "is1_cv0", "is1_cv1", "is1_cv2"}));
-  app.add_option("--estimator", estimator, "free-flight | ray-march | ray-cv")
-      ->check(CLI::IsMember({"free-flight", "ray-march", "ray-cv"}));
+  auto* strategy_opt = app.add_option("--strategy", strategy,
+                                      "mc (= is0_cv0) or is{0,1}_cv{0,1,2} (bdpt: mc, the default)")
+                           ->check(CLI::IsMember({"mc", "is0_cv0", "is0_cv1", "is0_cv2", "is1_cv0",
+                                                  "is1_cv1", "is1_cv2"}));
+  auto* estimator_opt =
+      app.add_option("--estimator", estimator,
+                     "free-flight | ray-march | ray-cv | bdpt (bidirectional, no cache)")
+          ->check(CLI::IsMember({"free-flight", "ray-march", "ray-cv", "bdpt"}));
   app.add_option("--step", settings.optical_step, "ray-march optical step")
       ->check(CLI::Range(1e-3f, 10.0f));
   app.add_option("--knots", settings.knots,
@@ -115,6 +118,8 @@ int main(int argc, char** argv) {
                  "subtracted when present)");
   CLI11_PARSE(app, argc, argv);
   if (spp == 0 && time_budget == 0.0) spp = 16;
+  if (estimator_opt->count() > 0 && estimator == "bdpt" && strategy_opt->count() == 0)
+    strategy = "mc";
 
   try {
     render::world scene = render::load_scene(scene_name);

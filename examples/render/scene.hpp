@@ -4,6 +4,8 @@
 // at infinity and a pinhole camera. The default-constructed world is the
 // `testbed` (the paper's §5 test-bed, made exact): the box [-1, 1]^3, σ_t = 3, albedo α, lit by
 // the gradient background, seen from (0, 0, 4) down -z with a 40° vertical FOV, no surfaces.
+// Thin coloured panes (geometry.hpp, material::transmittance) are crossed, not hit: rays and
+// shadow rays pass them, multiplied by their transmittance.
 // Built-in scenes and the JSON scene files are made by scene_file.hpp.
 #pragma once
 
@@ -88,10 +90,48 @@ struct world {
     return bottom + (top - bottom) * (0.5f * (d.y + 1.0f));
   }
 
-  // The closest surface along r (false: none, or no surfaces at all).
-  bool intersect(const ray& r, surface_hit& hit) const {
-    return has_surfaces() && surfaces->intersect(r, std::numeric_limits<float>::infinity(), hit);
+  // The closest opaque surface along r (false: none), passing through thin panes: their
+  // transmittances multiply `front` where met at t ≤ t_split, `back` beyond (a pane lies
+  // outside the medium's interior, scene_file.cpp: t_split inside the medium segment tells
+  // the panes before the medium from those after it). More than kMaxPanes crossings count
+  // as opaque black (filters 0, no hit).
+  bool intersect(const ray& r, surface_hit& hit, glm::vec3& front, glm::vec3& back,
+                 float t_split) const {
+    if (!has_surfaces()) return false;
+    const float inf = std::numeric_limits<float>::infinity();
+    if (surfaces->pane_count() == 0) return surfaces->intersect(r, inf, hit);
+    float t_min = 0.0f;
+    for (int i = 0; i < kMaxPanes; ++i) {
+      if (!surfaces->intersect(r, inf, hit, t_min)) return false;
+      const material& m = surfaces->material_of(hit.material);
+      if (!m.filters()) return true;
+      (hit.t <= t_split ? front : back) *= m.transmittance;
+      t_min = past(hit.t);
+    }
+    front = back = glm::vec3(0.0f);
+    return false;
   }
+
+  // What reaches r.o from r.o + t_max·r.d through the surfaces: 0 if an opaque one is in
+  // between, else the product of the panes' transmittances (the medium's part is apart).
+  glm::vec3 visibility(const ray& r, float t_max) const {
+    if (!has_surfaces()) return glm::vec3(1.0f);
+    if (surfaces->pane_count() == 0) return glm::vec3(surfaces->unoccluded(r, t_max) ? 1.0f : 0.0f);
+    glm::vec3 tr(1.0f);
+    surface_hit h;
+    float t_min = 0.0f;
+    for (int i = 0; i < kMaxPanes; ++i) {
+      if (!surfaces->intersect(r, t_max, h, t_min)) return tr;
+      const material& m = surfaces->material_of(h.material);
+      if (!m.filters()) return glm::vec3(0.0f);
+      tr *= m.transmittance;
+      t_min = past(h.t);
+    }
+    return glm::vec3(0.0f);
+  }
+  static constexpr int kMaxPanes = 64;
+  // Just beyond a pane met at t (the search for the next surface starts there).
+  static float past(float t) { return t * (1.0f + 1e-6f) + 1e-6f; }
 
   // The part [t0, t1] of the ray inside the box (t ≥ 0); false if it misses.
   bool clip(const ray& r, float& t0, float& t1) const {

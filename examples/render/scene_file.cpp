@@ -112,18 +112,68 @@ void read_obj(const std::string& path, std::vector<glm::vec3>& positions,
   if (triangles.empty()) throw bad_scene(path + ": no triangles");
 }
 
+// A pane's transmittance multiplies whole rays (world::intersect), right only where the medium
+// lies wholly on one side of it: every corner on or beyond the same face of the box.
+bool outside_interior(const smc::aabb& box, const glm::vec3& corner, const glm::vec3& e0,
+                      const glm::vec3& e1) {
+  const glm::vec3 p[4] = {corner, corner + e0, corner + e0 + e1, corner + e1};
+  for (int a = 0; a < 3; ++a) {
+    const float tol = 1e-5f * (box.upper[a] - box.lower[a]);
+    bool below = true, above = true;
+    for (const auto& q : p) {
+      below = below && q[a] <= box.lower[a] + tol;
+      above = above && q[a] >= box.upper[a] - tol;
+    }
+    if (below || above) return true;
+  }
+  return false;
+}
+
 glm::vec3 rotate_y(const glm::vec3& p, float degrees) {
   const float a = degrees * smc::pi / 180.0f, c = std::cos(a), s = std::sin(a);
   return {c * p.x + s * p.z, p.y, -s * p.x + c * p.z};
 }
 
+// A window: the parallelogram corner + a·edge0 + b·edge1 cut into panes, "panes" rows (along
+// edge1, the first at corner) of transmittance colours (along edge0), each a pane quad.
+void add_window(const reader& s, const smc::aabb& box, geometry& geo) {
+  s.allow({"type", "corner", "edge0", "edge1", "panes"});
+  const glm::vec3 c = s.vec3("corner"), e0 = s.vec3("edge0"), e1 = s.vec3("edge1");
+  if (!outside_interior(box, c, e0, e1))
+    s.fail("a window must lie on or beyond a face of the medium's box");
+  const json& rows = s.at("panes");
+  if (!rows.is_array() || rows.empty() || rows.size() > 64)
+    s.fail("panes must be an array of 1 to 64 rows");
+  const std::size_t cols = rows[0].is_array() ? rows[0].size() : 0;
+  if (cols == 0 || cols > 64) s.fail("panes: a row must hold 1 to 64 colours");
+  for (std::size_t j = 0; j < rows.size(); ++j) {
+    if (!rows[j].is_array() || rows[j].size() != cols)
+      s.fail("panes: every row must hold " + std::to_string(cols) + " colours");
+    for (std::size_t i = 0; i < cols; ++i) {
+      const json colour = {{"transmittance", rows[j][i]}};
+      const reader m(colour,
+                     s.path() + ".panes[" + std::to_string(j) + "][" + std::to_string(i) + "]");
+      material mat;
+      mat.transmittance = m.vec3("transmittance");
+      if (!mat.filters()) m.fail("a pane's transmittance must not be 0 (use an opaque quad)");
+      try {
+        const std::uint32_t id = geo.add_material(mat);
+        const glm::vec3 a = e0 / float(cols), b = e1 / float(rows.size());
+        geo.add_quad(c + float(i) * a + float(j) * b, a, b, id);
+      } catch (const std::invalid_argument& e) {
+        m.fail(e.what());
+      }
+    }
+  }
+}
+
 }  // namespace
 
-std::vector<std::string> scene_names() { return {"testbed", "two-lights", "cloud"}; }
+std::vector<std::string> scene_names() { return {"testbed", "two-lights", "cloud", "window"}; }
 
 world load_scene(const std::string& name) {
   if (name == "testbed") return world{};
-  if (name == "two-lights" || name == "cloud") {
+  if (name == "two-lights" || name == "cloud" || name == "window") {
     const char* dir = std::getenv("SMC_SCENE_DIR");
     return load_scene_file(std::string(dir && *dir ? dir : SMC_SCENE_DIR) + "/" + name + ".json");
   }
@@ -244,10 +294,11 @@ world parse_scene(const std::string& text, const std::string& directory,
       const reader ms = r.child("materials");
       for (auto it = ms.value().begin(); it != ms.value().end(); ++it) {
         const reader m(it.value(), ms.path() + "." + it.key());
-        m.allow({"reflectance", "emission"});
+        m.allow({"reflectance", "emission", "transmittance"});
         material mat;
         mat.reflectance = m.vec3("reflectance", glm::vec3(0.0f));
         mat.emission = m.vec3("emission", glm::vec3(0.0f));
+        mat.transmittance = m.vec3("transmittance", glm::vec3(0.0f));
         try {
           materials[it.key()] = geo->add_material(mat);
         } catch (const std::invalid_argument& e) {
@@ -261,13 +312,22 @@ world parse_scene(const std::string& text, const std::string& directory,
       for (std::size_t i = 0; i < shapes.size(); ++i) {
         const reader s(shapes[i], origin + ".shapes[" + std::to_string(i) + "]");
         const std::string type = s.string("type");
+        if (type == "window") {
+          add_window(s, w.box, *geo);
+          continue;
+        }
         const std::string mname = s.string("material");
         const auto mat = materials.find(mname);
         if (mat == materials.end()) s.fail("unknown material '" + mname + "'");
+        const bool pane = geo->material_of(mat->second).filters();
+        if (pane && type != "quad") s.fail("a pane (transmittance) must be a quad or a window");
         try {
           if (type == "quad") {
             s.allow({"type", "material", "corner", "edge0", "edge1"});
-            geo->add_quad(s.vec3("corner"), s.vec3("edge0"), s.vec3("edge1"), mat->second);
+            const glm::vec3 c = s.vec3("corner"), e0 = s.vec3("edge0"), e1 = s.vec3("edge1");
+            if (pane && !outside_interior(w.box, c, e0, e1))
+              s.fail("a pane must lie on or beyond a face of the medium's box");
+            geo->add_quad(c, e0, e1, mat->second);
           } else if (type == "sphere") {
             s.allow({"type", "material", "centre", "radius"});
             geo->add_sphere(s.vec3("centre"), s.number("radius"), mat->second);
@@ -282,7 +342,7 @@ world parse_scene(const std::string& text, const std::string& directory,
             for (auto& v : p) v = rotate_y(v * scale, angle) + offset;
             geo->add_mesh(p, t, mat->second);
           } else {
-            s.fail("unknown shape type '" + type + "' (quad, sphere, mesh)");
+            s.fail("unknown shape type '" + type + "' (quad, sphere, mesh, window)");
           }
         } catch (const std::invalid_argument& e) {
           s.fail(e.what());

@@ -96,6 +96,9 @@ class leaf_view {
     return h_->coefficients[k];
   }
 
+  // q_k, the PDF tree's value of cell k (sample() ignores it while uniform()).
+  scalar pdf_coefficient(std::uint32_t k) const { return h_->pdf->leaf(k); }
+
   // Density of sample() in cell k and at a direction.
   float cell_pdf(std::uint32_t k) const {
     return cache::cell_pdf_of(*h_->pdf, h_->shape, h_->uniform, k);

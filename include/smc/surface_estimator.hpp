@@ -2,9 +2,11 @@
 // L_r = ρ·∫ L(ω) max(0, n·ω)/π dω at a point x of a Lambertian surface, estimated with the
 // same cache the medium uses (one instance; records from surface and medium vertices).
 //
-//   sampling: the strategy's mixture (1 - ε)·p_cache + ε·p_lobe with p_lobe = ½ cosine +
+//   sampling: the strategy's mixture (1 - ε)·p_product + ε·p_lobe with p_lobe = ½ cosine +
 //     ½ uniform (surface_lobe), so that p > 0 on the whole sphere, where the control variate
-//     lives; is0 samples p_lobe; plain Monte Carlo (is0_cv0) the cosine alone.
+//     lives, and p_product the cache's PDF times the Lambertian factor at the cell centres
+//     (surface_view: no cache sample is spent below the surface); is0 samples p_lobe; plain
+//     Monte Carlo (is0_cv0) the cosine alone.
 //   control variate (cv1, cv2): the cell-constant g(ω) = c_k·max(0, n·ω_k)/π, with c_k the
 //     coefficient of ω's cell k and ω_k its centre, whose integral over the sphere is exact:
 //     G = (4/N)·Σ_k c_k·max(0, n·ω_k). The cosine-weighted integral of the B-spline itself is
@@ -23,7 +25,9 @@
 #include "smc/phase.hpp"
 #include "smc/vertex_view.hpp"
 
+#include <algorithm>
 #include <cassert>
+#include <cmath>
 #include <cstdint>
 
 namespace smc {
@@ -42,6 +46,112 @@ struct surface_lobe {
                                     : sample_uniform_sphere({2.0f * u.x - 1.0f, u.y});
     return {wi, pdf(wo, wi)};
   }
+};
+
+// A surface vertex's sampling distribution, a sample_x / x_pdf pair as vertex_view's (is1):
+// (1 - ε)·p_product + ε·p_lobe, where p_product draws cell k ∝ w_k = q_k·max(0, n·ω_k) (q_k
+// the leaf's PDF coefficient, 1 while it samples uniformly; ω_k the cell's centre) and ω
+// uniformly inside it: density w_k/Σw · N/4π. Cells centred below the surface get no cache
+// samples (their f is 0 but for a sliver the lobe's cosine half covers). One O(N) pass builds
+// Σw and the control variate's G together; sampling is O(N), pdf(ω) O(1). Without a centre
+// table, with Σw = 0, or for is0: p_lobe alone.
+template <typename Strategy, typename Spectrum>
+class surface_view {
+ public:
+  using sample_result = typename vertex_view<Strategy, Spectrum, surface_lobe>::sample_result;
+  static constexpr cv_order order = Strategy::control_variate;
+
+  surface_view(leaf_view<Spectrum> leaf, const surface_lobe& lobe, const glm::vec3& wo,
+               float defensive, const glm::vec3* centres)
+      : leaf_(leaf),
+        lobe_(&lobe),
+        wo_(safe_normalize(wo)),
+        centres_(centres),
+        G_(spectrum_traits<Spectrum>::zero()),
+        eps_(1.0f) {
+    constexpr bool cv = order != cv_order::none;
+    if (!centres_ || !(cv || Strategy::importance_sampling)) return;
+    // G = (4/N)·Σ_k c_k·max(0, n·ω_k) and Σw in one pass
+    const std::uint32_t N = leaf_.shape().cells();
+    const bool uniform = leaf_.uniform();
+    const glm::vec3 n = lobe_->n;
+    float total = 0.0f;  // branch-free: the loop vectorises
+    for (std::uint32_t k = 0; k < N; ++k) {
+      const glm::vec3& w = centres_[k];
+      const float c = std::max(0.0f, n.x * w.x + n.y * w.y + n.z * w.z);
+      if constexpr (cv) G_ = G_ + scale(leaf_.coefficient(k), c);
+      if constexpr (Strategy::importance_sampling)
+        total += (uniform ? 1.0f : std::max(0.0f, float(leaf_.pdf_coefficient(k)))) * c;
+    }
+    G_ = scale(G_, 4.0f / float(N));
+    total_ = total;
+    if (Strategy::importance_sampling && total_ > 0.0f && std::isfinite(total_))
+      eps_ = detail::clamp_defensive(defensive);
+  }
+
+  const leaf_view<Spectrum>& leaf() const { return leaf_; }
+  const surface_lobe& phase_function() const { return *lobe_; }
+  const glm::vec3& wo() const { return wo_; }
+  float defensive() const { return eps_; }
+  // G of the cell-constant control variate (0 without a centre table or for cv0).
+  const Spectrum& integral() const { return G_; }
+  Spectrum control_at(const glm::vec2& st) const { return leaf_.template control_at<order>(st); }
+  // The Lambertian factor max(0, n·ω)/π.
+  float phase(const glm::vec3& w) const { return lobe_->eval(wo_, w); }
+
+  // u.x chooses the component and, for the product, the cell; (u.y, u.z) the point in it.
+  sample_result sample(const glm::vec3& u) const {
+    const glm::vec2 uv{u.y, u.z};
+    if (eps_ < 1.0f && !(u.x < eps_)) {
+      const std::uint32_t k = pick(detail::remap(u.x, eps_, 1.0f - eps_));
+      const glm::vec2 st = sample_cell_st(k, leaf_.shape(), uv);
+      const glm::vec3 w = st_to_direction(st);
+      return {w, st, k, mixture(k, lobe_->pdf(wo_, w))};
+    }
+    const phase_sample ps = lobe_->sample(wo_, uv);
+    const glm::vec2 st = direction_to_st(ps.direction);
+    const std::uint32_t k = cell_of(st, leaf_.shape());
+    return {ps.direction, st, k, mixture(k, ps.pdf)};
+  }
+  float pdf(const glm::vec3& w) const {
+    return mixture(cell_of_direction(w, leaf_.shape()), lobe_->pdf(wo_, w));
+  }
+
+ private:
+  float weight(std::uint32_t k) const {
+    const float c = glm::dot(lobe_->n, centres_[k]);
+    if (!(c > 0.0f)) return 0.0f;
+    const float q = leaf_.uniform() ? 1.0f : float(leaf_.pdf_coefficient(k));
+    return q > 0.0f ? q * c : 0.0f;
+  }
+  // The cell whose share of Σw holds u·Σw (the last positive one if rounding overshoots).
+  std::uint32_t pick(float u) const {
+    const float x = u * total_;
+    const std::uint32_t N = leaf_.shape().cells();
+    float acc = 0.0f;
+    std::uint32_t last = 0;
+    for (std::uint32_t k = 0; k < N; ++k) {
+      const float w = weight(k);
+      if (!(w > 0.0f)) continue;
+      acc += w;
+      last = k;
+      if (x < acc) return k;
+    }
+    return last;
+  }
+  float mixture(std::uint32_t k, float lobe_pdf) const {
+    if (!(eps_ < 1.0f)) return lobe_pdf;
+    const float p = weight(k) / total_ * float(leaf_.shape().cells()) * inv_four_pi;
+    return (1.0f - eps_) * p + eps_ * lobe_pdf;
+  }
+
+  leaf_view<Spectrum> leaf_;
+  const surface_lobe* lobe_;
+  glm::vec3 wo_;
+  const glm::vec3* centres_;
+  Spectrum G_;
+  float total_ = 0.0f;
+  float eps_;  // 1: the lobe alone
 };
 
 // The snapshot begin() takes for one surface estimate.
@@ -71,7 +181,7 @@ class surface_estimator : public detail::recording_estimator<surface_estimator<S
  public:
   using cache_type = radiance_cache<Spectrum>;
   using sample = surface_sample<Spectrum>;
-  using view_type = vertex_view<Strategy, Spectrum, surface_lobe>;
+  using view_type = surface_view<Strategy, Spectrum>;
   static constexpr bool uses_cv = Strategy::control_variate != cv_order::none;
   static constexpr float default_surface_defensive = 0.3f;
 
@@ -82,29 +192,13 @@ class surface_estimator : public detail::recording_estimator<surface_estimator<S
   // The vertex at x with normal n (unit, on the side ω_o leaves from): one leaf lookup. The
   // lobe must outlive the view. view.pdf(ω) is the density begin() draws with (for MIS).
   view_type view(const glm::vec3& x, const glm::vec3& wo, const surface_lobe& lobe) const {
-    return view_type(cache_->view(x), lobe, wo, eps_);
+    const leaf_view<Spectrum> l = cache_->view(x);
+    return view_type(l, lobe, wo, eps_, centres_.find(l.shape()));
   }
   view_type view(const glm::vec3&, const glm::vec3&, surface_lobe&&) const = delete;  // dangles
 
-  // G of the vertex (0 without a control variate): O(N) in the leaf's cells.
-  Spectrum integral(const view_type& v) const {
-    Spectrum G = spectrum_traits<Spectrum>::zero();
-    if constexpr (uses_cv) {
-      const leaf_view<Spectrum>& l = v.leaf();
-      const glm::vec3* c = centres_.find(l.shape());
-      if (!c) return G;
-      const glm::vec3& n = v.phase_function().n;
-      const std::uint32_t N = l.shape().cells();
-      for (std::uint32_t k = 0; k < N; ++k) {
-        const float cos_k = glm::dot(n, c[k]);
-        if (cos_k > 0.0f) G = G + scale(l.coefficient(k), cos_k);
-      }
-      G = scale(G, 4.0f / float(N));
-    } else {
-      (void)v;
-    }
-    return G;
-  }
+  // G of the vertex (0 without a control variate), computed by view() in its O(N) pass.
+  Spectrum integral(const view_type& v) const { return v.integral(); }
 
   // Draws ω_i (u: vertex_view::sample's three numbers) and reads g there; G from integral(v).
   sample begin(const glm::vec3& x, const view_type& v, const Spectrum& G,
