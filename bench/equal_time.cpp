@@ -126,7 +126,8 @@ int main(int argc, char** argv) {
       ->required()
       ->check(CLI::ExistingFile);
   app.add_option("--seconds", seconds, "wall time per run")->check(CLI::PositiveNumber);
-  app.add_option("--scene", scene_name, "testbed | two-lights | a scene file (.json)");
+  app.add_option("--scene", scene_name,
+                 "testbed | two-lights | cloud | window | a scene file (.json)");
   auto* albedo_opt =
       app.add_option("--albedo", albedo, "(default: the scene's)")->check(CLI::Range(0.0f, 1.0f));
   auto* anisotropy_opt = app.add_option("--anisotropy", anisotropy, "HG g (default: the scene's)")

@@ -9,6 +9,7 @@
 
 #include <catch2/catch.hpp>
 
+#include <algorithm>
 #include <cmath>
 #include <vector>
 
@@ -196,4 +197,49 @@ TEST_CASE("a leaf too fine for the surface table uses no control variate, unbias
   const auto stat = run_surface<is1_cv2>(field_kind::smooth, 100000, 77, 0.3f, exact, nullptr, 4);
   INFO("bias " << stat.mean() << " se " << stat.standard_error());
   CHECK(std::abs(stat.mean()) <= smc_test::batch_stat::z_threshold * stat.standard_error());
+}
+
+TEST_CASE("a surface view's G sums every cell centred above the surface, whatever the normal",
+          "[surface]") {
+  // view() builds G in the pass that normalises the product sampling (surface_view): against
+  // the brute-force sum over all cells, for normals all over the sphere (the poles and the
+  // equator included), on caches learned to different depths (coarse and fine leaf shapes).
+  // A visit that skipped one column at a row's horizon was off by 32 %.
+  pcg32 rng(31, 7);
+  std::vector<glm::vec3> normals = {{0, 0, 1}, {0, 0, -1}, {1, 0, 0}, {0, -1, 0}};
+  for (int i = 0; i < 2000; ++i)
+    normals.push_back(sample_uniform_sphere({rng.next_float(), rng.next_float()}));
+  float worst = 0.0f;
+  std::vector<std::uint32_t> widths;
+  for (int records : {50, 3000, 40000}) {
+    radiance_cache<glm::vec3> cache(test_config());
+    const surface_estimator<is1_cv2> est(cache, 0.3f);
+    immediate_recorder<> rec(cache);
+    const surface_lobe learn{kNormal};
+    for (int i = 0; i < records; ++i) {
+      const glm::vec3 x = near_point(rng, glm::vec3(0.0f), 0.9f);
+      const auto v = est.view(x, kWo, learn);
+      const auto s = est.begin(x, v, est.integral(v), next3(rng));
+      est.record(s, smc_test::field(field_kind::smooth, s.direction()), rec);
+    }
+    for (const glm::vec3& n : normals) {
+      const glm::vec3 x = near_point(rng, glm::vec3(0.0f), 0.9f);
+      const surface_lobe lobe{n};
+      const auto v = est.view(x, n, lobe);
+      const grid_shape g = v.leaf().shape();
+      if (std::find(widths.begin(), widths.end(), g.width) == widths.end())
+        widths.push_back(g.width);
+      glm::dvec3 brute(0.0);
+      for (std::uint32_t k = 0; k < g.cells(); ++k) {
+        const float c = glm::dot(n, st_to_direction(sample_cell_st(k, g, glm::vec2(0.5f))));
+        if (c > 0.0f) brute += glm::dvec3(v.leaf().coefficient(k)) * double(c);
+      }
+      brute *= 4.0 / double(g.cells());
+      const glm::dvec3 G(est.integral(v));
+      smc_test::keep_worst(worst, float(glm::length(G - brute) / (1e-6 + glm::length(brute))));
+    }
+  }
+  INFO("worst relative difference " << worst << " over " << widths.size() << " grid widths");
+  CHECK(widths.size() >= 2);
+  CHECK(worst <= 1e-5f);
 }

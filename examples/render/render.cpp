@@ -30,7 +30,7 @@ int main(int argc, char** argv) {
   std::string learning = "staged", save_cache, load_cache;
   int stage_spp = 1;
   app.add_option("--scene", scene_name,
-                 "testbed | two-lights | cloud | a scene file (.json, docs/scenes.md)");
+                 "testbed | two-lights | cloud | window | a scene file (.json, docs/scenes.md)");
   auto* albedo_opt = app.add_option("--albedo", albedo,
                                     "single-scattering albedo (default: the scene's; testbed 0.8)")
                          ->check(CLI::Range(0.0f, 1.0f));

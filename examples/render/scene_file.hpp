@@ -3,6 +3,9 @@
 //   testbed     the paper's §5 test-bed (scene.hpp), built in code;
 //   two-lights  the paper's Figure 4: the Stanford bunny on a floor in fog, lit by a large dim
 //               quad and a small intense sphere, both hit implicitly (examples/scenes/);
+//   cloud       the paper's Figure 5: a procedural voxel cloud lit by a sun (examples/scenes/);
+//   window      the paper's Figure 6: a dusty closed room lit through a window of coloured
+//               panes from an emitter outside (examples/scenes/);
 //   a path      any scene file ending in .json.
 #pragma once
 

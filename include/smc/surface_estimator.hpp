@@ -74,15 +74,13 @@ class surface_view {
     // G = (4/N)·Σ_k c_k·max(0, n·ω_k) and Σw in one pass
     const std::uint32_t N = leaf_.shape().cells();
     const bool uniform = leaf_.uniform();
-    const glm::vec3 n = lobe_->n;
-    float total = 0.0f;  // branch-free: the loop vectorises
-    for (std::uint32_t k = 0; k < N; ++k) {
-      const glm::vec3& w = centres_[k];
-      const float c = std::max(0.0f, n.x * w.x + n.y * w.y + n.z * w.z);
+    float total = 0.0f;
+    for_each_front_cell([&](std::uint32_t k, float c) {
       if constexpr (cv) G_ = G_ + scale(leaf_.coefficient(k), c);
       if constexpr (Strategy::importance_sampling)
         total += (uniform ? 1.0f : std::max(0.0f, float(leaf_.pdf_coefficient(k)))) * c;
-    }
+      return true;
+    });
     G_ = scale(G_, 4.0f / float(N));
     total_ = total;
     if (Strategy::importance_sampling && total_ > 0.0f && std::isfinite(total_))
@@ -127,17 +125,29 @@ class surface_view {
   // The cell whose share of Σw holds u·Σw (the last positive one if rounding overshoots).
   std::uint32_t pick(float u) const {
     const float x = u * total_;
-    const std::uint32_t N = leaf_.shape().cells();
     float acc = 0.0f;
     std::uint32_t last = 0;
-    for (std::uint32_t k = 0; k < N; ++k) {
+    for_each_front_cell([&](std::uint32_t k, float) {
       const float w = weight(k);
-      if (!(w > 0.0f)) continue;
+      if (!(w > 0.0f)) return true;
       acc += w;
       last = k;
-      if (x < acc) return k;
-    }
+      return !(x < acc);
+    });
     return last;
+  }
+  // f(k, n·ω_k) for every cell k centred above the surface, until f returns false. (Visiting
+  // only each row's arc above the horizon was tried: at the 16 × 8 leaves it still visits 70 %
+  // of the cells and its per-row trigonometry made view() slower.)
+  template <typename F>
+  void for_each_front_cell(F&& f) const {
+    const glm::vec3 n = lobe_->n;
+    const std::uint32_t N = leaf_.shape().cells();
+    for (std::uint32_t k = 0; k < N; ++k) {
+      const glm::vec3& w = centres_[k];
+      const float c = n.x * w.x + n.y * w.y + n.z * w.z;
+      if (c > 0.0f && !f(k, c)) return;
+    }
   }
   float mixture(std::uint32_t k, float lobe_pdf) const {
     if (!(eps_ < 1.0f)) return lobe_pdf;
