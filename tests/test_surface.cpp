@@ -68,6 +68,18 @@ smc_test::batch_stat run_surface(field_kind f, int n, std::uint64_t seed, float 
   return stat;
 }
 
+// n estimates of is1_cv2 within r of x, recording f + offset where traced: the cache learns.
+void learn(const surface_estimator<is1_cv2>& est, immediate_recorder<>& rec, pcg32& rng,
+           const glm::vec3& x, float r, int n, field_kind f, const glm::vec3& offset) {
+  const surface_lobe lobe{kNormal};
+  for (int i = 0; i < n; ++i) {
+    const glm::vec3 p = near_point(rng, x, r);
+    const auto v = est.view(p, kWo, lobe);
+    const auto s = est.begin(p, v, est.integral(v), next3(rng));
+    if (s.traced()) est.record(s, smc_test::field(f, s.direction()) + offset, rec);
+  }
+}
+
 }  // namespace
 
 TEMPLATE_TEST_CASE("surface estimates are unbiased while the cache learns", "[surface]", is0_cv0,
@@ -115,11 +127,7 @@ TEST_CASE("a surface view spends no cache sample on cells centred below the surf
   const surface_lobe lobe{kNormal};
   const glm::vec3 x(0.3f, -0.4f, 0.2f);
   pcg32 rng(77, 5);
-  for (int i = 0; i < 50000; ++i) {  // a field bright below the surface too
-    const auto v = est.view(near_point(rng, x, 0.05f), kWo, lobe);
-    const auto s = est.begin(x, v, est.integral(v), next3(rng));
-    est.record(s, smc_test::field(field_kind::smooth, s.direction()) + glm::vec3(1.0f), rec);
-  }
+  learn(est, rec, rng, x, 0.05f, 50000, field_kind::smooth, glm::vec3(1.0f));
   const auto view = est.view(x, kWo, lobe);
   REQUIRE_FALSE(view.leaf().uniform());
   REQUIRE(view.defensive() == 0.25f);
@@ -142,12 +150,7 @@ TEST_CASE("a surface view's pdf(w) is the density its sample() draws with, and g
   const surface_lobe lobe{kNormal};
   const glm::vec3 x(0.3f, -0.4f, 0.2f);
   pcg32 rng(9100, 3);
-  for (int i = 0; i < 100000; ++i) {
-    const glm::vec3 p = near_point(rng, x, 0.05f);
-    const auto v = est.view(p, kWo, lobe);
-    const auto s = est.begin(p, v, est.integral(v), next3(rng));
-    if (s.traced()) est.record(s, smc_test::field(field_kind::lobe, s.direction()), rec);
-  }
+  learn(est, rec, rng, x, 0.05f, 100000, field_kind::lobe, glm::vec3(0.0f));
   const auto view = est.view(x, kWo, lobe);
   REQUIRE_FALSE(view.leaf().uniform());
   const glm::vec3 G = est.integral(view);

@@ -93,8 +93,10 @@ struct integrator_settings {
   int ray_cv_level = -1;
   splitting_kind splitting = splitting_kind::roulette;
   // s = camera_split·W on the camera segment: its stratified forced points share the camera
-  // ray and its control variate (docs/results.md, "Equal time": 5 is the measured optimum)
-  float camera_split = 5.0f;
+  // ray and its control variate. 0 (the default): 5 in a scene of medium alone, 2 with
+  // surfaces, where every continuation costs surface vertices too (docs/results.md, "The
+  // camera split across scenes": the best of 2, 3 and 5 measured on each of the four scenes)
+  float camera_split = 0.0f;
   float s_min = 0.05f, s_max = 4.0f;  // efficiency: the clamp of s
   // surfaces: ε of the mixture (1 - ε)·p_cache + ε·p_cosine (bounds the weight by ρ/ε)
   float surface_defensive = 0.3f;
@@ -145,12 +147,16 @@ class integrator {
         ray_(cache, ray_config(s)),
         deep_(cache, ray_config(s, true)),
         bdpt_(scene, s.roulette_depth, s.max_bounces) {
+    if (!(settings_.camera_split > 0.0f)) settings_.camera_split = auto_camera_split(scene);
     if (s.nee && s.kind == estimator_kind::ray_march)
       throw std::invalid_argument("next-event estimation: free-flight or ray-cv only");
     if (s.kind == estimator_kind::bdpt && Strategy::uses_cache)
       throw std::invalid_argument(
           "bidirectional path tracing (bdpt) uses no cache: strategy mc only");
   }
+
+  // The camera split of camera_split = 0.
+  static float auto_camera_split(const world& scene) { return scene.has_surfaces() ? 2.0f : 5.0f; }
 
   static smc::ray_cv_config ray_config(const integrator_settings& s, bool deep = false) {
     smc::ray_cv_config c;

@@ -71,8 +71,9 @@ int main(int argc, char** argv) {
                  "leaves' residual moments and each pixel's variance and cost)")
       ->check(CLI::IsMember({"roulette", "efficiency"}));
   app.add_option("--camera-split", settings.camera_split,
-                 "roulette: s = this x W on the camera segment (splitting above 1/W)")
-      ->check(CLI::Range(1e-3f, 8.0f));
+                 "roulette: s = this x W on the camera segment (splitting above 1/W; default "
+                 "0: 5 in a medium alone, 2 with surfaces)")
+      ->check(CLI::Range(0.0f, 8.0f));
   app.add_option("--s-max", settings.s_max, "efficiency: the largest s")
       ->check(CLI::Range(1e-3f, 8.0f));
   app.add_option("--defensive", settings.defensive, "is1 mixture weight of phase sampling")
