@@ -60,6 +60,9 @@ class surface_view {
  public:
   using sample_result = typename vertex_view<Strategy, Spectrum, surface_lobe>::sample_result;
   static constexpr cv_order order = Strategy::control_variate;
+  // ε is at least this: the lobe alone covers the above-horizon slivers of cells centred below
+  // it (f > 0 there, where p_product is 0), so ε = 0 would lose their light (a bias)
+  static constexpr float min_defensive = 1e-3f;
 
   surface_view(leaf_view<Spectrum> leaf, const surface_lobe& lobe, const glm::vec3& wo,
                float defensive, const glm::vec3* centres)
@@ -84,7 +87,7 @@ class surface_view {
     G_ = scale(G_, 4.0f / float(N));
     total_ = total;
     if (Strategy::importance_sampling && total_ > 0.0f && std::isfinite(total_))
-      eps_ = detail::clamp_defensive(defensive);
+      eps_ = std::max(min_defensive, detail::clamp_defensive(defensive));
   }
 
   const leaf_view<Spectrum>& leaf() const { return leaf_; }
