@@ -80,6 +80,18 @@ void learn(const surface_estimator<is1_cv2>& est, immediate_recorder<>& rec, pcg
   }
 }
 
+// An is1_cv2 surface estimator on its own cache, learned from n estimates near x (learn()).
+struct learned_surface {
+  radiance_cache<glm::vec3> cache{test_config()};
+  surface_estimator<is1_cv2> est;
+  immediate_recorder<> rec{cache};
+  learned_surface(float defensive, pcg32& rng, const glm::vec3& x, int n, field_kind f,
+                  const glm::vec3& offset)
+      : est(cache, defensive) {
+    learn(est, rec, rng, x, 0.05f, n, f, offset);
+  }
+};
+
 }  // namespace
 
 TEMPLATE_TEST_CASE("surface estimates are unbiased while the cache learns", "[surface]", is0_cv0,
@@ -121,13 +133,11 @@ TEST_CASE("product sampling and the surface control variate each lower the varia
 }
 
 TEST_CASE("a surface view spends no cache sample on cells centred below the surface", "[surface]") {
-  radiance_cache<glm::vec3> cache(test_config());
-  const surface_estimator<is1_cv2> est(cache, 0.25f);
-  immediate_recorder<> rec(cache);
   const surface_lobe lobe{kNormal};
   const glm::vec3 x(0.3f, -0.4f, 0.2f);
   pcg32 rng(77, 5);
-  learn(est, rec, rng, x, 0.05f, 50000, field_kind::smooth, glm::vec3(1.0f));
+  const learned_surface l(0.25f, rng, x, 50000, field_kind::smooth, glm::vec3(1.0f));
+  const auto& est = l.est;
   const auto view = est.view(x, kWo, lobe);
   REQUIRE_FALSE(view.leaf().uniform());
   REQUIRE(view.defensive() == 0.25f);
@@ -144,13 +154,11 @@ TEST_CASE("a surface view spends no cache sample on cells centred below the surf
 
 TEST_CASE("a surface view's pdf(w) is the density its sample() draws with, and g/p has mean G",
           "[surface]") {
-  radiance_cache<glm::vec3> cache(test_config());
-  const surface_estimator<is1_cv2> est(cache, 0.25f);
-  immediate_recorder<> rec(cache);
   const surface_lobe lobe{kNormal};
   const glm::vec3 x(0.3f, -0.4f, 0.2f);
   pcg32 rng(9100, 3);
-  learn(est, rec, rng, x, 0.05f, 100000, field_kind::lobe, glm::vec3(0.0f));
+  const learned_surface l(0.25f, rng, x, 100000, field_kind::lobe, glm::vec3(0.0f));
+  const auto& est = l.est;
   const auto view = est.view(x, kWo, lobe);
   REQUIRE_FALSE(view.leaf().uniform());
   const glm::vec3 G = est.integral(view);

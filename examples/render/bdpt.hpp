@@ -52,7 +52,7 @@ class bidirectional {
     camera_path.push_back(eye);
     glm::vec3 L = walk(r, glm::vec3(1.0f), 1.0f, camera_path, true, rng);
     if (lights_) {
-      const light_sample ls = scene_.surfaces->sample_light(next_uniform3(rng));
+      const light_sample ls = scene_.surfaces->sample_light(next3(rng));
       const glm::vec2 u{rng.next_float(), rng.next_float()};
       if (ls.pdf_area > 0.0f) {
         const vertex y0 = light_vertex(ls);
@@ -98,10 +98,6 @@ class bidirectional {
     bool on_surface() const { return type == kind::surface || type == kind::light; }
   };
 
-  static glm::vec3 next_uniform3(smc::pcg32& rng) {
-    const float a = rng.next_float(), b = rng.next_float();
-    return {a, b, rng.next_float()};
-  }
   static glm::vec3 towards(const vertex& from, const vertex& to) {
     return glm::normalize(to.p - from.p);
   }
@@ -255,7 +251,7 @@ class bidirectional {
       if (!zt.scatters()) return c;
       const vertex* ys;
       if (s == 1) {
-        const light_sample ls = scene_.surfaces->sample_light(next_uniform3(rng));
+        const light_sample ls = scene_.surfaces->sample_light(next3(rng));
         if (!(ls.pdf_area > 0.0f)) return c;
         sampled = light_vertex(ls);
         ys = &sampled;
@@ -323,9 +319,6 @@ class bidirectional {
     if (yp) yp->pdf_rev = saved[3];
     return float(1.0 / (1.0 + sum));
   }
-
-  // New rays leave a surface this far along its normal (as integrator.hpp's).
-  static constexpr float kSurfaceOffset = 1e-4f;
 
   const world& scene_;
   medium_phase phase_;

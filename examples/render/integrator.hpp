@@ -119,13 +119,6 @@ struct pixel_guide {
   float continuation_cost = 1.0f;
 };
 
-// Three uniform numbers in a fixed order (an estimator's u; function arguments would leave
-// the order of the draws unspecified). The wavefront tests draw them the same way.
-inline glm::vec3 next3(smc::pcg32& rng) {
-  const float a = rng.next_float(), b = rng.next_float();
-  return {a, b, rng.next_float()};
-}
-
 template <typename Strategy>
 class integrator {
  public:
@@ -517,8 +510,6 @@ class integrator {
 
   // Ray-marching steps kept per stack frame (march()).
   static constexpr int kMarchBatch = 32;
-  // New rays leave a surface this far along its normal (the scenes are of unit scale).
-  static constexpr float kSurfaceOffset = 1e-4f;
 
   const world& scene_;
   const cache_type& cache_;

@@ -100,15 +100,11 @@ struct world {
     if (!has_surfaces()) return false;
     const float inf = std::numeric_limits<float>::infinity();
     if (surfaces->pane_count() == 0) return surfaces->intersect(r, inf, hit);
-    float t_min = 0.0f;
-    for (int i = 0; i < kMaxPanes; ++i) {
-      if (!surfaces->intersect(r, inf, hit, t_min)) return false;
-      const material& m = surfaces->material_of(hit.material);
-      if (!m.filters()) return true;
-      (hit.t <= t_split ? front : back) *= m.transmittance;
-      t_min = past(hit.t);
-    }
-    front = back = glm::vec3(0.0f);
+    bool blocked = false;
+    if (cross_panes(r, inf, hit, blocked,
+                    [&](float t, const glm::vec3& tau) { (t <= t_split ? front : back) *= tau; }))
+      return true;
+    if (blocked) front = back = glm::vec3(0.0f);
     return false;
   }
 
@@ -119,20 +115,34 @@ struct world {
     if (surfaces->pane_count() == 0) return glm::vec3(surfaces->unoccluded(r, t_max) ? 1.0f : 0.0f);
     glm::vec3 tr(1.0f);
     surface_hit h;
-    float t_min = 0.0f;
-    for (int i = 0; i < kMaxPanes; ++i) {
-      if (!surfaces->intersect(r, t_max, h, t_min)) return tr;
-      const material& m = surfaces->material_of(h.material);
-      if (!m.filters()) return glm::vec3(0.0f);
-      tr *= m.transmittance;
-      t_min = past(h.t);
-    }
-    return glm::vec3(0.0f);
+    bool blocked = false;
+    if (cross_panes(r, t_max, h, blocked, [&](float, const glm::vec3& tau) { tr *= tau; }) ||
+        blocked)
+      return glm::vec3(0.0f);
+    return tr;
   }
   static constexpr int kMaxPanes = 64;
-  // Just beyond a pane met at t (the search for the next surface starts there).
-  static float past(float t) { return t * (1.0f + 1e-6f) + 1e-6f; }
 
+ private:
+  // The surfaces along r in (0, t_max), nearest first: on_pane(t, τ) for each pane crossed;
+  // true at the first opaque one (in hit), false if there is none (blocked: more than
+  // kMaxPanes panes). The search goes on just beyond each pane.
+  template <typename OnPane>
+  bool cross_panes(const ray& r, float t_max, surface_hit& hit, bool& blocked,
+                   OnPane&& on_pane) const {
+    float t_min = 0.0f;
+    for (int i = 0; i < kMaxPanes; ++i) {
+      if (!surfaces->intersect(r, t_max, hit, t_min)) return false;
+      const material& m = surfaces->material_of(hit.material);
+      if (!m.filters()) return true;
+      on_pane(hit.t, m.transmittance);
+      t_min = hit.t * (1.0f + 1e-6f) + 1e-6f;
+    }
+    blocked = true;
+    return false;
+  }
+
+ public:
   // The part [t0, t1] of the ray inside the box (t ≥ 0); false if it misses.
   bool clip(const ray& r, float& t0, float& t1) const {
     t0 = 0.0f;

@@ -82,6 +82,16 @@ struct path_stats {
   }
 };
 
+// Three uniform numbers in a fixed order (an estimator's u; function arguments would leave
+// the order of the draws unspecified). The wavefront tests draw them the same way.
+inline glm::vec3 next3(smc::pcg32& rng) {
+  const float a = rng.next_float(), b = rng.next_float();
+  return {a, b, rng.next_float()};
+}
+
+// New rays leave a surface this far along its normal (the scenes are of unit scale).
+inline constexpr float kSurfaceOffset = 1e-4f;
+
 inline float max_component(const glm::vec3& v) { return std::max(v.x, std::max(v.y, v.z)); }
 
 }  // namespace render

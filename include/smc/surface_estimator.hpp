@@ -76,12 +76,10 @@ class surface_view {
     if (!centres_ || !(cv || Strategy::importance_sampling)) return;
     // G = (4/N)·Σ_k c_k·max(0, n·ω_k) and Σw in one pass
     const std::uint32_t N = leaf_.shape().cells();
-    const bool uniform = leaf_.uniform();
     float total = 0.0f;
     for_each_front_cell([&](std::uint32_t k, float c) {
       if constexpr (cv) G_ = G_ + scale(leaf_.coefficient(k), c);
-      if constexpr (Strategy::importance_sampling)
-        total += (uniform ? 1.0f : std::max(0.0f, float(leaf_.pdf_coefficient(k)))) * c;
+      if constexpr (Strategy::importance_sampling) total += weight(k, c);
       return true;
     });
     G_ = scale(G_, 4.0f / float(N));
@@ -119,8 +117,13 @@ class surface_view {
   }
 
  private:
-  float weight(std::uint32_t k) const {
-    const float c = glm::dot(lobe_->n, centres_[k]);
+  // n·ω_k, the one expression the sums, the draw and the density all read.
+  float centre_cosine(std::uint32_t k) const {
+    const glm::vec3 n = lobe_->n, w = centres_[k];
+    return n.x * w.x + n.y * w.y + n.z * w.z;
+  }
+  // w_k for c = n·ω_k.
+  float weight(std::uint32_t k, float c) const {
     if (!(c > 0.0f)) return 0.0f;
     const float q = leaf_.uniform() ? 1.0f : float(leaf_.pdf_coefficient(k));
     return q > 0.0f ? q * c : 0.0f;
@@ -130,8 +133,8 @@ class surface_view {
     const float x = u * total_;
     float acc = 0.0f;
     std::uint32_t last = 0;
-    for_each_front_cell([&](std::uint32_t k, float) {
-      const float w = weight(k);
+    for_each_front_cell([&](std::uint32_t k, float c) {
+      const float w = weight(k, c);
       if (!(w > 0.0f)) return true;
       acc += w;
       last = k;
@@ -144,17 +147,16 @@ class surface_view {
   // of the cells and its per-row trigonometry made view() slower.)
   template <typename F>
   void for_each_front_cell(F&& f) const {
-    const glm::vec3 n = lobe_->n;
     const std::uint32_t N = leaf_.shape().cells();
     for (std::uint32_t k = 0; k < N; ++k) {
-      const glm::vec3& w = centres_[k];
-      const float c = n.x * w.x + n.y * w.y + n.z * w.z;
+      const float c = centre_cosine(k);
       if (c > 0.0f && !f(k, c)) return;
     }
   }
   float mixture(std::uint32_t k, float lobe_pdf) const {
     if (!(eps_ < 1.0f)) return lobe_pdf;
-    const float p = weight(k) / total_ * float(leaf_.shape().cells()) * inv_four_pi;
+    const float p =
+        weight(k, centre_cosine(k)) / total_ * float(leaf_.shape().cells()) * inv_four_pi;
     return (1.0f - eps_) * p + eps_ * lobe_pdf;
   }
 
