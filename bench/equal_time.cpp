@@ -15,7 +15,8 @@
 // A configuration is "name: key=value ...", keys: strategy, estimator, knots, deep-knots,
 // level, step, defensive, threshold, max-depth, dir-depth, splitting (roulette|efficiency),
 // split (roulette: expected continuations per unit of W at the camera segment), s-max,
-// learning (staged|immediate), stage-spp, nee (0|1), surface-defensive, phase-aware (0|1).
+// learning (staged|immediate), stage-spp, nee (0|1), surface-defensive, phase-aware (0|1),
+// deep (auto|ray-cv|free-flight: the estimator below the camera segment), max-bounces.
 // Unset keys keep smc-render's defaults.
 #include "image.hpp"
 #include "progress.hpp"
@@ -95,6 +96,17 @@ configuration parse(const std::string& text, const render::render_options& base)
     } else if (k == "phase-aware") {
       if (v != "0" && v != "1") throw std::invalid_argument("phase-aware must be 0 or 1: " + v);
       o.integrator.phase_aware = v == "1";
+    } else if (k == "max-bounces")
+      o.integrator.max_bounces = std::stoi(v);
+    else if (k == "deep") {
+      render::estimator_kind deep;
+      if (v == "auto")
+        o.integrator.deep.reset();
+      else if (render::parse_estimator(v, deep) && (deep == render::estimator_kind::ray_cv ||
+                                                    deep == render::estimator_kind::free_flight))
+        o.integrator.deep = deep;
+      else
+        throw std::invalid_argument("deep must be auto, ray-cv or free-flight: " + v);
     } else if (k == "surface-defensive")
       o.integrator.surface_defensive = std::stof(v);
     else

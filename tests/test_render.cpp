@@ -55,12 +55,14 @@ struct seed_study {
 };
 seed_study study(const world& scene, const char* strategy, estimator_kind kind, int runs, int spp,
                  std::uint64_t seed0, learning_mode learning = learning_mode::staged,
-                 bool nee = false, bool phase_aware = false) {
+                 bool nee = false, bool phase_aware = false,
+                 estimator_kind deep = estimator_kind::ray_cv) {
   std::vector<double> m;
   for (int r = 0; r < runs; ++r) {
     render_options o = small(strategy, kind, seed0 + std::uint64_t(r), 16, learning);
     o.integrator.nee = nee;
     o.integrator.phase_aware = phase_aware;
+    o.integrator.deep = deep;
     render_session s(scene, o);
     for (int i = 0; i < spp; ++i) s.run_pass();
     m.insert(m.end(), s.pass_means().begin(), s.pass_means().end());
@@ -324,6 +326,15 @@ TEST_CASE("two-lights: every estimator x strategy is unbiased against plain MC",
                                   << " ref " << ref.mean << " se " << se);
         CHECK(smc_test::student_t_two_sided(t, s.dof) >= smc_test::test_alpha);
       }
+  // ray-cv on the camera segment, free flight below it (surface bounces included)
+  for (const char* strategy : {"is0_cv2", "is1_cv2"}) {
+    const seed_study s = study(scene, strategy, estimator_kind::ray_cv, 4, 64, 4500,
+                               learning_mode::staged, true, false, estimator_kind::free_flight);
+    const double se = std::sqrt(s.se * s.se + ref.se * ref.se);
+    INFO(strategy << " + NEE, free flight below the camera segment, mean " << s.mean << " ref "
+                  << ref.mean << " se " << se);
+    CHECK(smc_test::student_t_two_sided((s.mean - ref.mean) / se, s.dof) >= smc_test::test_alpha);
+  }
   check_bdpt(scene, 4500);
 }
 
@@ -333,13 +344,15 @@ TEST_CASE("cloud: every estimator x strategy is unbiased against plain MC", "[re
   const world scene = load_scene("cloud");
   REQUIRE(scene.density);
   const seed_study ref = study(scene, "mc", estimator_kind::free_flight, 8, 256, 5000);
-  auto check = [&](const char* strategy, estimator_kind kind, bool phase_aware) {
+  auto check = [&](const char* strategy, estimator_kind kind, bool phase_aware,
+                   estimator_kind deep = estimator_kind::ray_cv) {
     const seed_study s =
-        study(scene, strategy, kind, 4, 64, 6000, learning_mode::staged, false, phase_aware);
+        study(scene, strategy, kind, 4, 64, 6000, learning_mode::staged, false, phase_aware, deep);
     const double se = std::sqrt(s.se * s.se + ref.se * ref.se);
     const double t = (s.mean - ref.mean) / se;
-    INFO(estimator_name(kind) << " " << strategy << (phase_aware ? " phase-aware" : "") << " mean "
-                              << s.mean << " ref " << ref.mean << " se " << se);
+    INFO(estimator_name(kind) << " " << strategy << (phase_aware ? " phase-aware" : "") << " deep "
+                              << estimator_name(deep) << " mean " << s.mean << " ref " << ref.mean
+                              << " se " << se);
     CHECK(smc_test::student_t_two_sided(t, s.dof) >= smc_test::test_alpha);
   };
   for (estimator_kind kind : kEstimators)
@@ -348,6 +361,8 @@ TEST_CASE("cloud: every estimator x strategy is unbiased against plain MC", "[re
     check(strategy, estimator_kind::free_flight, true);
     check(strategy, estimator_kind::ray_cv, true);
   }
+  for (const char* strategy : {"mc", "is0_cv2", "is1_cv2"})
+    check(strategy, estimator_kind::ray_cv, false, estimator_kind::free_flight);
   check_bdpt(scene, 6500);  // the sun (camera subpaths) and voxel transmittance in joins
 }
 

@@ -46,6 +46,7 @@
 #include <cmath>
 #include <cstdint>
 #include <limits>
+#include <optional>
 #include <stdexcept>
 #include <string>
 #include <vector>
@@ -107,6 +108,11 @@ struct integrator_settings {
   // free flight: from this many collisions on, Russian roulette (continue with probability α)
   // ends paths that only absorption would end (a closed room)
   int roulette_depth = 8;
+  // ray-cv: the estimator below the camera segment, ray_cv (as on it) or free_flight (delta
+  // tracking and the vertex control variate). Unset (the default): free flight in a voxel
+  // medium, where ray-cv below the camera ray pays the exact voxel runs of every segment and
+  // gains nothing per sample at W ≈ 1; ray-cv otherwise (docs/results.md, "Figure 5")
+  std::optional<estimator_kind> deep;
   int max_bounces = 1000;
 };
 
@@ -141,6 +147,10 @@ class integrator {
         deep_(cache, ray_config(s, true)),
         bdpt_(scene, s.roulette_depth, s.max_bounces) {
     if (!(settings_.camera_split > 0.0f)) settings_.camera_split = auto_camera_split(scene);
+    if (!settings_.deep) settings_.deep = auto_deep(scene);
+    if (*settings_.deep != estimator_kind::ray_cv && *settings_.deep != estimator_kind::free_flight)
+      throw std::invalid_argument("the deep estimator must be ray-cv or free-flight");
+    deep_free_flight_ = *settings_.deep == estimator_kind::free_flight;
     if (s.nee && s.kind == estimator_kind::ray_march)
       throw std::invalid_argument("next-event estimation: free-flight or ray-cv only");
     if (s.kind == estimator_kind::bdpt && Strategy::uses_cache)
@@ -150,6 +160,10 @@ class integrator {
 
   // The camera split of camera_split = 0.
   static float auto_camera_split(const world& scene) { return scene.has_surfaces() ? 2.0f : 5.0f; }
+  // The deep estimator when unset.
+  static estimator_kind auto_deep(const world& scene) {
+    return scene.density ? estimator_kind::free_flight : estimator_kind::ray_cv;
+  }
 
   static smc::ray_cv_config ray_config(const integrator_settings& s, bool deep = false) {
     smc::ray_cv_config c;
@@ -442,6 +456,7 @@ class integrator {
                    int bounce, float beta, const pixel_guide& guide, float trace_pdf) const {
     auto next = [&](float scale) {
       return [&, scale](const ray& child, float pdf) {
+        if (deep_free_flight_) return free_flight(child, rng, rec, st, bounce + 1, pdf);
         return ray_cv(child, rng, rec, st, bounce + 1, beta * scale, guide, pdf);
       };
     };
@@ -488,8 +503,11 @@ class integrator {
             rng);
       }
       note(st, c.scatter);
-      const glm::vec3 L = ray_cv({c.position(), c.direction()}, rng, rec, st, bounce + 1,
-                                 beta * c.weight(), guide, c.scatter.pdf);
+      const glm::vec3 L =
+          deep_free_flight_
+              ? free_flight({c.position(), c.direction()}, rng, rec, st, bounce + 1, c.scatter.pdf)
+              : ray_cv({c.position(), c.direction()}, rng, rec, st, bounce + 1, beta * c.weight(),
+                       guide, c.scatter.pdf);
       result += est.finish(c, L, rec) + direct * c.factor;
     }
     return result;
@@ -515,7 +533,8 @@ class integrator {
   const cache_type& cache_;
   integrator_settings settings_;
   bool nee_, sun_;
-  const voxel_medium* voxels_;  // null: homogeneous
+  bool deep_free_flight_ = false;  // ray-cv: free flight below the camera segment
+  const voxel_medium* voxels_;     // null: homogeneous
   medium_phase phase_;
   smc::inscatter_estimator<Strategy> inscatter_;
   smc::surface_estimator<Strategy> surface_;  // with ε = surface_defensive

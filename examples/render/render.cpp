@@ -19,6 +19,7 @@
 int main(int argc, char** argv) {
   CLI::App app{"smc-render: a volumetric path tracer with a sequential Monte Carlo radiance cache"};
   std::string scene_name = "testbed", strategy = "is1_cv2", estimator = "ray-cv", output, png;
+  std::string deep = "auto";
   float albedo = 0.8f, anisotropy = 0.0f;
   int width = 64, height = 64, spp = 0, threads = 1;
   const render::render_options defaults;
@@ -53,6 +54,10 @@ int main(int argc, char** argv) {
       app.add_option("--estimator", estimator,
                      "free-flight | ray-march | ray-cv | bdpt (bidirectional, no cache)")
           ->check(CLI::IsMember({"free-flight", "ray-march", "ray-cv", "bdpt"}));
+  app.add_option("--deep-estimator", deep,
+                 "ray-cv: the estimator below the camera segment, ray-cv | free-flight (default "
+                 "auto: free-flight in a voxel medium, ray-cv otherwise)")
+      ->check(CLI::IsMember({"auto", "ray-cv", "free-flight"}));
   app.add_option("--step", settings.optical_step, "ray-march optical step")
       ->check(CLI::Range(1e-3f, 10.0f));
   app.add_option("--knots", settings.knots,
@@ -74,6 +79,9 @@ int main(int argc, char** argv) {
                  "roulette: s = this x W on the camera segment (splitting above 1/W; default "
                  "0: 5 in a medium alone, 2 with surfaces)")
       ->check(CLI::Range(0.0f, 8.0f));
+  app.add_option("--max-bounces", settings.max_bounces,
+                 "cut paths after this many scattering events (1: single scattering)")
+      ->check(CLI::Range(0, 1000000));
   app.add_option("--s-max", settings.s_max, "efficiency: the largest s")
       ->check(CLI::Range(1e-3f, 8.0f));
   app.add_option("--defensive", settings.defensive, "is1 mixture weight of phase sampling")
@@ -137,6 +145,8 @@ int main(int argc, char** argv) {
     opt.stage_spp = stage_spp;
     if (!render::parse_estimator(estimator, settings.kind))
       throw std::invalid_argument("bad --estimator");
+    render::estimator_kind deep_kind;
+    if (render::parse_estimator(deep, deep_kind)) settings.deep = deep_kind;  // else auto
     settings.splitting = splitting == "efficiency" ? render::splitting_kind::efficiency
                                                    : render::splitting_kind::roulette;
     opt.integrator = settings;
