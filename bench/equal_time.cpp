@@ -96,10 +96,11 @@ configuration parse(const std::string& text, const render::render_options& base)
     } else if (k == "phase-aware") {
       if (v != "0" && v != "1") throw std::invalid_argument("phase-aware must be 0 or 1: " + v);
       o.integrator.phase_aware = v == "1";
-    } else if (k == "max-bounces")
+    } else if (k == "max-bounces") {
       o.integrator.max_bounces = std::stoi(v);
-    else if (k == "deep") {
-      render::estimator_kind deep;
+      if (o.integrator.max_bounces < 0) throw std::invalid_argument("max-bounces must be >= 0");
+    } else if (k == "deep") {
+      render::estimator_kind deep = render::estimator_kind::ray_cv;
       if (v == "auto")
         o.integrator.deep.reset();
       else if (render::parse_estimator(v, deep) && (deep == render::estimator_kind::ray_cv ||

@@ -10,6 +10,7 @@
 
 #include <cmath>
 #include <memory>
+#include <optional>
 #include <vector>
 
 using namespace render;
@@ -326,7 +327,8 @@ TEST_CASE("two-lights: every estimator x strategy is unbiased against plain MC",
                                   << " ref " << ref.mean << " se " << se);
         CHECK(smc_test::student_t_two_sided(t, s.dof) >= smc_test::test_alpha);
       }
-  // ray-cv on the camera segment, free flight below it (surface bounces included)
+  // ray-cv on the camera segment, free flight below it (surface bounces included); passing a
+  // trace pdf of 0 to the free-flight continuations (emission then counted twice) fails here
   for (const char* strategy : {"is0_cv2", "is1_cv2"}) {
     const seed_study s = study(scene, strategy, estimator_kind::ray_cv, 4, 64, 4500,
                                learning_mode::staged, true, false, estimator_kind::free_flight);
@@ -383,6 +385,32 @@ TEST_CASE("window: every estimator x strategy and bdpt are unbiased against plai
       CHECK(smc_test::student_t_two_sided(t, s.dof) >= smc_test::test_alpha);
     }
   check_bdpt(scene, 8500, 16);
+}
+
+// The deep estimator: unset, free flight below the camera segment in a voxel medium (at most
+// one ray-cv segment per path), ray-cv below it in a homogeneous one; bad kinds refused.
+TEST_CASE("ray-cv: free flight below the camera segment by default in a voxel medium only",
+          "[render]") {
+  auto segments_per_path = [](const world& scene, std::optional<estimator_kind> deep) {
+    render_options o = small("is1_cv2", estimator_kind::ray_cv, 3);
+    o.integrator.deep = deep;
+    render_session s(scene, o);
+    for (int i = 0; i < 4; ++i) s.run_pass();
+    return double(s.stats().segments) / double(s.stats().paths);
+  };
+  const world cloud = load_scene("cloud"), testbed;
+  CHECK(segments_per_path(cloud, std::nullopt) <= 1.0);
+  CHECK(segments_per_path(cloud, estimator_kind::ray_cv) > 1.5);
+  CHECK(segments_per_path(testbed, std::nullopt) > 1.5);
+  for (estimator_kind bad : {estimator_kind::ray_march, estimator_kind::bdpt}) {
+    render_options o = small("is1_cv2", estimator_kind::ray_cv, 3);
+    o.integrator.deep = bad;
+    CHECK_THROWS_AS(render_session(cloud, o), std::invalid_argument);
+  }
+  render_options o = small("is1_cv2", estimator_kind::ray_cv, 3);
+  o.integrator.deep = estimator_kind::free_flight;
+  o.integrator.splitting = splitting_kind::efficiency;
+  CHECK_THROWS_AS(render_session(cloud, o), std::invalid_argument);
 }
 
 TEST_CASE("bdpt refuses a cache strategy", "[render]") {

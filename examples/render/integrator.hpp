@@ -5,7 +5,8 @@
 //   ray_march   (B, eq. 8-9): steps of optical depth `optical_step`; the scattering point in a
 //              step is drawn ∝ e^{-σ_t s} on [0, Δ]; one new ray per step over the 1 + 4π
 //              domain; every step records.
-//   ray_cv      (C, method.md §8): smc::ray_estimator on every segment in the medium:
+//   ray_cv      (C, method.md §8): smc::ray_estimator on every segment in the medium (in a
+//              voxel medium by default on the path's first only, free flight below it):
 //              T·L_end + W·∫G' + (W/s)·Σ_j (L̂_i(x_j) - G'(x_j)), W = α(1 - T), the forced
 //              points stratified along the segment, s continuations in expectation chosen by
 //              the splitting policy (smc/splitting.hpp): roulette (s = W, the default),
@@ -24,13 +25,13 @@
 // emission a traced direction then hits carries the complementary weight.
 // Voxel media (medium.hpp; method.md, "Heterogeneous media"): free flight by delta tracking,
 // shadow rays by ratio tracking, ray-march steps with the local σ, ray-cv on the exact voxel
-// runs. The sun (a directional light) is sampled at every vertex, like NEE, never hit. The
-// phase function is the scene's Henyey-Greenstein g (isotropic at 0); settings.phase_aware
-// switches the in-scatter and ray control variates to their phase-weighted forms.
-// Thin panes (scene.hpp) are crossed by rays and shadow rays, multiplying what they carry.
-// bdpt: bidirectional path tracing (bdpt.hpp), no cache (strategy mc), for comparisons.
-// Paths are cut after max_bounces scattering events (1000 by default: never reached in the
-// scenes, documented as the only approximation).
+// runs (of the camera segment only, by default: settings.deep). The sun (a directional light) is
+// sampled at every vertex, like NEE, never hit. The phase function is the scene's Henyey-Greenstein
+// g (isotropic at 0); settings.phase_aware switches the in-scatter and ray control variates to
+// their phase-weighted forms. Thin panes (scene.hpp) are crossed by rays and shadow rays,
+// multiplying what they carry. bdpt: bidirectional path tracing (bdpt.hpp), no cache (strategy mc),
+// for comparisons. Paths are cut after max_bounces scattering events (1000 by default: never
+// reached in the scenes, documented as the only approximation).
 #pragma once
 
 #include "bdpt.hpp"
@@ -90,7 +91,8 @@ struct integrator_settings {
   // ray-cv: G' through K knots along the ray (knots > 0), or (knots = 0) piecewise constant
   // on the octree nodes; either reads the nodes at ray_cv_level (-1: the leaves)
   int knots = 4;
-  int deep_knots = 0;  // knots of the segments below the camera's (0: the same as knots)
+  int deep_knots = 0;  // knots of the segments below the camera's (0: the same as knots;
+                       // unused when deep is free flight)
   int ray_cv_level = -1;
   splitting_kind splitting = splitting_kind::roulette;
   // s = camera_split·W on the camera segment: its stratified forced points share the camera
@@ -108,10 +110,8 @@ struct integrator_settings {
   // free flight: from this many collisions on, Russian roulette (continue with probability α)
   // ends paths that only absorption would end (a closed room)
   int roulette_depth = 8;
-  // ray-cv: the estimator below the camera segment, ray_cv (as on it) or free_flight (delta
-  // tracking and the vertex control variate). Unset (the default): free flight in a voxel
-  // medium, where ray-cv below the camera ray pays the exact voxel runs of every segment and
-  // gains nothing per sample at W ≈ 1; ray-cv otherwise (docs/results.md, "Figure 5")
+  // ray-cv: the estimator below the path's first ray (ray_cv or free_flight). Unset: free
+  // flight in a voxel medium (method.md, "Heterogeneous media"), else ray_cv
   std::optional<estimator_kind> deep;
   int max_bounces = 1000;
 };
@@ -147,9 +147,14 @@ class integrator {
         deep_(cache, ray_config(s, true)),
         bdpt_(scene, s.roulette_depth, s.max_bounces) {
     if (!(settings_.camera_split > 0.0f)) settings_.camera_split = auto_camera_split(scene);
-    if (!settings_.deep) settings_.deep = auto_deep(scene);
+    if (!settings_.deep) settings_.deep = auto_deep(scene, settings_.splitting);
     if (*settings_.deep != estimator_kind::ray_cv && *settings_.deep != estimator_kind::free_flight)
       throw std::invalid_argument("the deep estimator must be ray-cv or free-flight");
+    if (*settings_.deep == estimator_kind::free_flight &&
+        settings_.splitting == splitting_kind::efficiency)
+      throw std::invalid_argument(
+          "efficiency splitting needs ray-cv below the camera segment (its costs are counted "
+          "in segments)");
     deep_free_flight_ = *settings_.deep == estimator_kind::free_flight;
     if (s.nee && s.kind == estimator_kind::ray_march)
       throw std::invalid_argument("next-event estimation: free-flight or ray-cv only");
@@ -161,8 +166,9 @@ class integrator {
   // The camera split of camera_split = 0.
   static float auto_camera_split(const world& scene) { return scene.has_surfaces() ? 2.0f : 5.0f; }
   // The deep estimator when unset.
-  static estimator_kind auto_deep(const world& scene) {
-    return scene.density ? estimator_kind::free_flight : estimator_kind::ray_cv;
+  static estimator_kind auto_deep(const world& scene, splitting_kind splitting) {
+    return scene.density && splitting == splitting_kind::roulette ? estimator_kind::free_flight
+                                                                  : estimator_kind::ray_cv;
   }
 
   static smc::ray_cv_config ray_config(const integrator_settings& s, bool deep = false) {

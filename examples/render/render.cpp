@@ -145,7 +145,7 @@ int main(int argc, char** argv) {
     opt.stage_spp = stage_spp;
     if (!render::parse_estimator(estimator, settings.kind))
       throw std::invalid_argument("bad --estimator");
-    render::estimator_kind deep_kind;
+    render::estimator_kind deep_kind = render::estimator_kind::ray_cv;
     if (render::parse_estimator(deep, deep_kind)) settings.deep = deep_kind;  // else auto
     settings.splitting = splitting == "efficiency" ? render::splitting_kind::efficiency
                                                    : render::splitting_kind::roulette;
@@ -197,7 +197,8 @@ int main(int argc, char** argv) {
     session.end_stage();  // the records of a last, partial stage
     std::printf(
         "scene %s, albedo %.2f, %dx%d, estimator %s, strategy %s%s, %s learning, threads %d\n",
-        scene.name.c_str(), double(scene.albedo), width, height, estimator.c_str(),
+        scene.name.c_str(), double(scene.albedo), width, height,
+        (estimator == "ray-cv" ? estimator + " (deep " + deep + ")" : estimator).c_str(),
         strategy.c_str(), settings.nee ? " + NEE" : "", learning.c_str(), threads);
     std::printf(
         "time %.3f s, %d spp, %.3g paths/s, %.3g vertices/s, %.2f vertices/path, max weight %.1f\n",
