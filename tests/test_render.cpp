@@ -341,13 +341,14 @@ TEST_CASE("two-lights: every estimator x strategy is unbiased against plain MC",
 }
 
 // The cloud (docs/scenes.md): voxel densities (delta tracking, ratio-tracked sun rays, voxel
-// runs for ray-cv, local steps for ray-march), HG g = 0.1 and the sun.
-TEST_CASE("cloud: every estimator x strategy is unbiased against plain MC", "[render]") {
+// runs for ray-cv, local steps for ray-march), HG g = 0.1 and the sun. Two test cases (each
+// with its own reference) so that they run in parallel and each stays far from the timeout
+// under the sanitizers.
+struct cloud_unbiasedness {
   const world scene = load_scene("cloud");
-  REQUIRE(scene.density);
   const seed_study ref = study(scene, "mc", estimator_kind::free_flight, 8, 256, 5000);
-  auto check = [&](const char* strategy, estimator_kind kind, bool phase_aware,
-                   estimator_kind deep = estimator_kind::ray_cv) {
+  void check(const char* strategy, estimator_kind kind, bool phase_aware,
+             estimator_kind deep = estimator_kind::ray_cv) const {
     const seed_study s =
         study(scene, strategy, kind, 4, 64, 6000, learning_mode::staged, false, phase_aware, deep);
     const double se = std::sqrt(s.se * s.se + ref.se * ref.se);
@@ -356,16 +357,26 @@ TEST_CASE("cloud: every estimator x strategy is unbiased against plain MC", "[re
                               << estimator_name(deep) << " mean " << s.mean << " ref " << ref.mean
                               << " se " << se);
     CHECK(smc_test::student_t_two_sided(t, s.dof) >= smc_test::test_alpha);
-  };
+  }
+};
+
+TEST_CASE("cloud: every estimator x strategy is unbiased against plain MC", "[render]") {
+  const cloud_unbiasedness c;
+  REQUIRE(c.scene.density);
   for (estimator_kind kind : kEstimators)
-    for (const char* strategy : kStrategies) check(strategy, kind, false);
+    for (const char* strategy : kStrategies) c.check(strategy, kind, false);
+}
+
+TEST_CASE("cloud: the phase-aware and free-flight-below variants and bdpt are unbiased",
+          "[render]") {
+  const cloud_unbiasedness c;
   for (const char* strategy : {"is0_cv2", "is1_cv2"}) {
-    check(strategy, estimator_kind::free_flight, true);
-    check(strategy, estimator_kind::ray_cv, true);
+    c.check(strategy, estimator_kind::free_flight, true);
+    c.check(strategy, estimator_kind::ray_cv, true);
   }
   for (const char* strategy : {"mc", "is0_cv2", "is1_cv2"})
-    check(strategy, estimator_kind::ray_cv, false, estimator_kind::free_flight);
-  check_bdpt(scene, 6500);  // the sun (camera subpaths) and voxel transmittance in joins
+    c.check(strategy, estimator_kind::ray_cv, false, estimator_kind::free_flight);
+  check_bdpt(c.scene, 6500);  // the sun (camera subpaths) and voxel transmittance in joins
 }
 
 // The window (docs/scenes.md): a closed room, light only through thin coloured panes from an
