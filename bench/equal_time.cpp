@@ -100,14 +100,14 @@ configuration parse(const std::string& text, const render::render_options& base)
       o.integrator.max_bounces = std::stoi(v);
       if (o.integrator.max_bounces < 0) throw std::invalid_argument("max-bounces must be >= 0");
     } else if (k == "deep") {
+      // auto: unset; another kind than ray-cv or free-flight is refused by the integrator
       render::estimator_kind deep = render::estimator_kind::ray_cv;
       if (v == "auto")
         o.integrator.deep.reset();
-      else if (render::parse_estimator(v, deep) && (deep == render::estimator_kind::ray_cv ||
-                                                    deep == render::estimator_kind::free_flight))
+      else if (render::parse_estimator(v, deep))
         o.integrator.deep = deep;
       else
-        throw std::invalid_argument("deep must be auto, ray-cv or free-flight: " + v);
+        throw std::invalid_argument("unknown deep estimator " + v);
     } else if (k == "surface-defensive")
       o.integrator.surface_defensive = std::stof(v);
     else

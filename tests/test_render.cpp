@@ -78,6 +78,13 @@ seed_study study(const world& scene, const char* strategy, estimator_kind kind, 
   return s;
 }
 
+// The check of every agreement test below: a t-test of the image mean against plain MC's.
+void check_agrees(const seed_study& s, const seed_study& ref) {
+  const double se = std::sqrt(s.se * s.se + ref.se * ref.se);
+  INFO("mean " << s.mean << " ref " << ref.mean << " se " << se);
+  CHECK(smc_test::student_t_two_sided((s.mean - ref.mean) / se, s.dof) >= smc_test::test_alpha);
+}
+
 // Bidirectional path tracing (no cache) against plain free-flight MC: the t-test on the image
 // mean, with more passes than the cached strategies get (both are cheap), so that a bias of
 // about 1 % of the mean is found (on the window scene, 3 % off the weights of every technique
@@ -85,10 +92,8 @@ seed_study study(const world& scene, const char* strategy, estimator_kind kind, 
 void check_bdpt(const world& scene, std::uint64_t seed0, int runs = 8) {
   const seed_study ref = study(scene, "mc", estimator_kind::free_flight, 2 * runs, 1024, seed0);
   const seed_study s = study(scene, "mc", estimator_kind::bdpt, runs, 1024, seed0 + 100);
-  const double se = std::sqrt(s.se * s.se + ref.se * ref.se);
-  const double t = (s.mean - ref.mean) / se;
-  INFO(scene.name << ": bdpt mean " << s.mean << " ref " << ref.mean << " se " << se);
-  CHECK(smc_test::student_t_two_sided(t, s.dof) >= smc_test::test_alpha);
+  INFO(scene.name << ": bdpt");
+  check_agrees(s, ref);
 }
 
 }  // namespace
@@ -188,12 +193,10 @@ TEST_CASE("every estimator x strategy is unbiased against the reference", "[rend
     for (estimator_kind kind : kEstimators)
       for (const char* strategy : kStrategies) {
         const seed_study s = study(scene, strategy, kind, 4, 48, 2000, learning);
-        const double se = std::sqrt(s.se * s.se + ref.se * ref.se);
-        const double t = (s.mean - ref.mean) / se;
-        INFO(estimator_name(kind) << " " << strategy
-                                  << (learning == learning_mode::staged ? " staged" : " immediate")
-                                  << " mean " << s.mean << " ref " << ref.mean << " se " << se);
-        CHECK(smc_test::student_t_two_sided(t, s.dof) >= smc_test::test_alpha);
+        INFO(
+            estimator_name(kind) << " " << strategy
+                                 << (learning == learning_mode::staged ? " staged" : " immediate"));
+        check_agrees(s, ref);
       }
   check_bdpt(scene, 2500);  // the background only: camera subpaths alone
 }
@@ -321,21 +324,16 @@ TEST_CASE("two-lights: every estimator x strategy is unbiased against plain MC",
       for (bool nee : {false, true}) {
         if (nee && kind == estimator_kind::ray_march) continue;  // refused (free-flight, ray-cv)
         const seed_study s = study(scene, strategy, kind, 4, 64, 4000, learning_mode::staged, nee);
-        const double se = std::sqrt(s.se * s.se + ref.se * ref.se);
-        const double t = (s.mean - ref.mean) / se;
-        INFO(estimator_name(kind) << " " << strategy << (nee ? " + NEE" : "") << " mean " << s.mean
-                                  << " ref " << ref.mean << " se " << se);
-        CHECK(smc_test::student_t_two_sided(t, s.dof) >= smc_test::test_alpha);
+        INFO(estimator_name(kind) << " " << strategy << (nee ? " + NEE" : ""));
+        check_agrees(s, ref);
       }
   // ray-cv on the camera segment, free flight below it (surface bounces included); passing a
   // trace pdf of 0 to the free-flight continuations (emission then counted twice) fails here
   for (const char* strategy : {"is0_cv2", "is1_cv2"}) {
     const seed_study s = study(scene, strategy, estimator_kind::ray_cv, 4, 64, 4500,
                                learning_mode::staged, true, false, estimator_kind::free_flight);
-    const double se = std::sqrt(s.se * s.se + ref.se * ref.se);
-    INFO(strategy << " + NEE, free flight below the camera segment, mean " << s.mean << " ref "
-                  << ref.mean << " se " << se);
-    CHECK(smc_test::student_t_two_sided((s.mean - ref.mean) / se, s.dof) >= smc_test::test_alpha);
+    INFO(strategy << " + NEE, free flight below the camera segment");
+    check_agrees(s, ref);
   }
   check_bdpt(scene, 4500);
 }
@@ -351,12 +349,9 @@ struct cloud_unbiasedness {
              estimator_kind deep = estimator_kind::ray_cv) const {
     const seed_study s =
         study(scene, strategy, kind, 4, 64, 6000, learning_mode::staged, false, phase_aware, deep);
-    const double se = std::sqrt(s.se * s.se + ref.se * ref.se);
-    const double t = (s.mean - ref.mean) / se;
     INFO(estimator_name(kind) << " " << strategy << (phase_aware ? " phase-aware" : "") << " deep "
-                              << estimator_name(deep) << " mean " << s.mean << " ref " << ref.mean
-                              << " se " << se);
-    CHECK(smc_test::student_t_two_sided(t, s.dof) >= smc_test::test_alpha);
+                              << estimator_name(deep));
+    check_agrees(s, ref);
   }
 };
 
@@ -389,11 +384,8 @@ TEST_CASE("window: every estimator x strategy and bdpt are unbiased against plai
   for (estimator_kind kind : kEstimators)
     for (const char* strategy : kStrategies) {
       const seed_study s = study(scene, strategy, kind, 4, 64, 8000);
-      const double se = std::sqrt(s.se * s.se + ref.se * ref.se);
-      const double t = (s.mean - ref.mean) / se;
-      INFO(estimator_name(kind) << " " << strategy << " mean " << s.mean << " ref " << ref.mean
-                                << " se " << se);
-      CHECK(smc_test::student_t_two_sided(t, s.dof) >= smc_test::test_alpha);
+      INFO(estimator_name(kind) << " " << strategy);
+      check_agrees(s, ref);
     }
   check_bdpt(scene, 8500, 16);
 }
@@ -402,10 +394,13 @@ TEST_CASE("window: every estimator x strategy and bdpt are unbiased against plai
 // one ray-cv segment per path), ray-cv below it in a homogeneous one; bad kinds refused.
 TEST_CASE("ray-cv: free flight below the camera segment by default in a voxel medium only",
           "[render]") {
-  auto segments_per_path = [](const world& scene, std::optional<estimator_kind> deep) {
+  auto options = [](std::optional<estimator_kind> deep) {
     render_options o = small("is1_cv2", estimator_kind::ray_cv, 3);
     o.integrator.deep = deep;
-    render_session s(scene, o);
+    return o;
+  };
+  auto segments_per_path = [&](const world& scene, std::optional<estimator_kind> deep) {
+    render_session s(scene, options(deep));
     for (int i = 0; i < 4; ++i) s.run_pass();
     return double(s.stats().segments) / double(s.stats().paths);
   };
@@ -413,13 +408,9 @@ TEST_CASE("ray-cv: free flight below the camera segment by default in a voxel me
   CHECK(segments_per_path(cloud, std::nullopt) <= 1.0);
   CHECK(segments_per_path(cloud, estimator_kind::ray_cv) > 1.5);
   CHECK(segments_per_path(testbed, std::nullopt) > 1.5);
-  for (estimator_kind bad : {estimator_kind::ray_march, estimator_kind::bdpt}) {
-    render_options o = small("is1_cv2", estimator_kind::ray_cv, 3);
-    o.integrator.deep = bad;
-    CHECK_THROWS_AS(render_session(cloud, o), std::invalid_argument);
-  }
-  render_options o = small("is1_cv2", estimator_kind::ray_cv, 3);
-  o.integrator.deep = estimator_kind::free_flight;
+  for (estimator_kind bad : {estimator_kind::ray_march, estimator_kind::bdpt})
+    CHECK_THROWS_AS(render_session(cloud, options(bad)), std::invalid_argument);
+  render_options o = options(estimator_kind::free_flight);
   o.integrator.splitting = splitting_kind::efficiency;
   CHECK_THROWS_AS(render_session(cloud, o), std::invalid_argument);
 }

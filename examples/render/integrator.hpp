@@ -155,7 +155,6 @@ class integrator {
       throw std::invalid_argument(
           "efficiency splitting needs ray-cv below the camera segment (its costs are counted "
           "in segments)");
-    deep_free_flight_ = *settings_.deep == estimator_kind::free_flight;
     if (s.nee && s.kind == estimator_kind::ray_march)
       throw std::invalid_argument("next-event estimation: free-flight or ray-cv only");
     if (s.kind == estimator_kind::bdpt && Strategy::uses_cache)
@@ -462,8 +461,7 @@ class integrator {
                    int bounce, float beta, const pixel_guide& guide, float trace_pdf) const {
     auto next = [&](float scale) {
       return [&, scale](const ray& child, float pdf) {
-        if (deep_free_flight_) return free_flight(child, rng, rec, st, bounce + 1, pdf);
-        return ray_cv(child, rng, rec, st, bounce + 1, beta * scale, guide, pdf);
+        return below(child, rng, rec, st, bounce + 1, beta * scale, guide, pdf);
       };
     };
     if (!e.medium) return exit_radiance(r, e, 1.0f, trace_pdf, rng, rec, st, bounce, next(1.0f));
@@ -509,14 +507,20 @@ class integrator {
             rng);
       }
       note(st, c.scatter);
-      const glm::vec3 L =
-          deep_free_flight_
-              ? free_flight({c.position(), c.direction()}, rng, rec, st, bounce + 1, c.scatter.pdf)
-              : ray_cv({c.position(), c.direction()}, rng, rec, st, bounce + 1, beta * c.weight(),
-                       guide, c.scatter.pdf);
+      const glm::vec3 L = below({c.position(), c.direction()}, rng, rec, st, bounce + 1,
+                                beta * c.weight(), guide, c.scatter.pdf);
       result += est.finish(c, L, rec) + direct * c.factor;
     }
     return result;
+  }
+
+  // A ray below the path's first one, by settings.deep (resolved in the constructor).
+  template <typename Rec>
+  glm::vec3 below(const ray& r, smc::pcg32& rng, Rec& rec, path_stats& st, int bounce, float beta,
+                  const pixel_guide& guide, float trace_pdf) const {
+    if (*settings_.deep == estimator_kind::free_flight)
+      return free_flight(r, rng, rec, st, bounce, trace_pdf);
+    return ray_cv(r, rng, rec, st, bounce, beta, guide, trace_pdf);
   }
 
   // The efficiency policy of one segment: splitting (s > 1) only on the camera segment, so
@@ -539,8 +543,7 @@ class integrator {
   const cache_type& cache_;
   integrator_settings settings_;
   bool nee_, sun_;
-  bool deep_free_flight_ = false;  // ray-cv: free flight below the camera segment
-  const voxel_medium* voxels_;     // null: homogeneous
+  const voxel_medium* voxels_;  // null: homogeneous
   medium_phase phase_;
   smc::inscatter_estimator<Strategy> inscatter_;
   smc::surface_estimator<Strategy> surface_;  // with ε = surface_defensive
