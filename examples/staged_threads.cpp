@@ -35,7 +35,8 @@ double render(unsigned threads, int stages, int paths) {
           recorders[t].begin_path(key);  // the merge order
           const glm::vec3 x(2 * rng.next_float() - 1, 2 * rng.next_float() - 1,
                             2 * rng.next_float() - 1);
-          auto s = estimator.begin(x, {0, 0, 1}, phase, {rng.next_float(), rng.next_float(), rng.next_float()});
+          auto s = estimator.begin(x, {0, 0, 1}, phase,
+                                   {rng.next_float(), rng.next_float(), rng.next_float()});
           const glm::vec3 L = sky(s.direction());  // the renderer's trace
           value[std::size_t(p)] = double(estimator.finish(s, L, recorders[t]).y);
         }

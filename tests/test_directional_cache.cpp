@@ -172,8 +172,8 @@ TEST_CASE("a wrong pdf fails the chi2 test (the test can fail)", "[directional_c
   std::vector<double> observed(bins.cells(), 0.0), expected(bins.cells());
   const int samples = 400000;
   for (int n = 0; n < samples; ++n)
-    observed[cell_of_direction(a.sample({rng.next_float(), rng.next_float(), rng.next_float()}).direction, bins)] +=
-        1.0;
+    observed[cell_of_direction(
+        a.sample({rng.next_float(), rng.next_float(), rng.next_float()}).direction, bins)] += 1.0;
   for (std::uint32_t k = 0; k < bins.cells(); ++k)
     expected[k] = samples * double(b.pdf(cell_centre_direction(k, bins))) * bins.cell_solid_angle();
   CHECK(smc_test::chi2_test(observed, expected).p_value < smc_test::test_alpha);

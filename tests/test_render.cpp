@@ -412,6 +412,44 @@ TEST_CASE("window: every estimator x strategy and bdpt are unbiased against plai
   check_bdpt(scene, 8500, 16);
 }
 
+// The cloud's and the window's unbiasedness studies above are too long for the sanitizer
+// builds (CMakePresets.json excludes them there); this runs the same configurations for a few
+// passes at 8 × 8, so that ASan and UBSan still see every code path they take.
+TEST_CASE("cloud and window: every configuration renders a finite image (sanitizer coverage)",
+          "[render]") {
+  auto check_finite = [](const world& scene, render_options o, const char* what) {
+    o.width = o.height = 8;
+    const image img = render_spp(scene, o, 4);
+    int bad = 0;
+    for (const auto& p : img.pixels) bad += int(!std::isfinite(p.x + p.y + p.z));
+    INFO(scene.name << ": " << what << " " << estimator_name(o.integrator.kind) << " "
+                    << o.strategy);
+    CHECK(bad == 0);
+  };
+  for (const char* name : {"cloud", "window"}) {
+    const world scene = load_scene(name);
+    for (estimator_kind kind : kEstimators)
+      for (const char* strategy : kStrategies) {
+        render_options o = small(strategy, kind, 11);
+        o.integrator.deep = estimator_kind::ray_cv;  // as in the studies
+        check_finite(scene, o, "ray-cv below");
+      }
+    check_finite(scene, small("mc", estimator_kind::bdpt, 12), "");
+  }
+  const world cloud = load_scene("cloud");
+  for (const char* strategy : {"mc", "is0_cv2", "is1_cv2"})
+    for (estimator_kind kind : {estimator_kind::free_flight, estimator_kind::ray_cv}) {
+      render_options o = small(strategy, kind, 13);
+      check_finite(cloud, o, "defaults");
+      o.integrator.phase_aware = true;
+      check_finite(cloud, o, "phase-aware");
+      o.integrator.phase_aware = false;
+      o.integrator.deep = estimator_kind::free_flight;
+      o.integrator.cache_bounces = kind == estimator_kind::ray_cv ? 1 << 20 : 2;
+      check_finite(cloud, o, "free flight below, cache limited");
+    }
+}
+
 // The deep estimator: unset, free flight below the camera segment in a voxel medium (at most
 // one ray-cv segment per path), ray-cv below it in a homogeneous one; bad kinds refused.
 TEST_CASE("ray-cv: free flight below the camera segment by default in a voxel medium only",

@@ -47,11 +47,12 @@ TEST_CASE("huge finite radiance: finite estimates and a finite cache", "[robustn
     const glm::vec3 x =
         glm::vec3(rng.next_float(), rng.next_float(), rng.next_float()) * 2.0f - 1.0f;
     const float big = (i % 3 == 0 ? 1e38f : (i % 3 == 1 ? -1e38f : 3.4e38f));
-    const auto s = est.begin(x, {0, 0, 1}, hg, {rng.next_float(), rng.next_float(), rng.next_float()});
+    const auto s =
+        est.begin(x, {0, 0, 1}, hg, {rng.next_float(), rng.next_float(), rng.next_float()});
     REQUIRE(finite3(est.finish(s, glm::vec3(big, -big, 1.0f), rec)));
-    const auto t = step.begin(x, {1, 0, 0}, 0.5f, 0.4f, hg,
-                              {rng.next_float(), rng.next_float(), rng.next_float(),
-                               rng.next_float()});
+    const auto t =
+        step.begin(x, {1, 0, 0}, 0.5f, 0.4f, hg,
+                   {rng.next_float(), rng.next_float(), rng.next_float(), rng.next_float()});
     REQUIRE(finite3(step.finish(t, glm::vec3(-big, big, 0.5f), rec)));
   }
   CHECK(cache.stats().splits > 0);
@@ -99,7 +100,8 @@ TEST_CASE("positions outside, on faces and corners, and NaN", "[robustness]") {
   for (int i = 0; i < 30000; ++i) {  // refine first
     const glm::vec3 x =
         glm::vec3(rng.next_float(), rng.next_float(), rng.next_float()) * 2.0f - 1.0f;
-    const auto s = est.begin(x, {0, 0, 1}, iso, {rng.next_float(), rng.next_float(), rng.next_float()});
+    const auto s =
+        est.begin(x, {0, 0, 1}, iso, {rng.next_float(), rng.next_float(), rng.next_float()});
     est.finish(s, smc_test::field(smc_test::field_kind::smooth, s.direction()), rec);
   }
   REQUIRE(cache.stats().splits > 0);

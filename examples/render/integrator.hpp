@@ -190,6 +190,10 @@ class integrator {
           "bidirectional path tracing (bdpt) uses no cache: strategy mc only");
   }
 
+  // The settings with every automatic choice resolved (camera split, deep estimator, cache
+  // bounces).
+  const integrator_settings& settings() const { return settings_; }
+
   // The camera split of camera_split = 0.
   static float auto_camera_split(const world& scene) { return scene.has_surfaces() ? 2.0f : 5.0f; }
   // The deep estimator when unset.

@@ -18,7 +18,8 @@ class progress_bar {
   void update(double fraction, const std::string& what) {
     if (!enabled_) return;
     const auto now = std::chrono::steady_clock::now();
-    const auto period = terminal_ ? std::chrono::milliseconds(200) : std::chrono::milliseconds(5000);
+    const auto period =
+        terminal_ ? std::chrono::milliseconds(200) : std::chrono::milliseconds(5000);
     if (now - last_ < period && !(terminal_ && fraction >= 1.0)) return;
     if (last_ == std::chrono::steady_clock::time_point{} && !terminal_) {
       last_ = now;  // the first plain line after 5 s, not at once
@@ -29,8 +30,8 @@ class progress_bar {
     const double eta = fraction > 0.0 ? elapsed * (1.0 - fraction) / fraction : 0.0;
     if (terminal_) {
       const int width = 30, filled = int(fraction * width + 0.5);
-      std::fprintf(stderr, "\r%s [%.*s%*s] %5.1f%% %s  %.1fs, ETA %.1fs   ", label_.c_str(),
-                   filled, "##############################", width - filled, "", 100.0 * fraction,
+      std::fprintf(stderr, "\r%s [%.*s%*s] %5.1f%% %s  %.1fs, ETA %.1fs   ", label_.c_str(), filled,
+                   "##############################", width - filled, "", 100.0 * fraction,
                    what.c_str(), elapsed, eta);
     } else {
       std::fprintf(stderr, "%s: %.0f%% %s, %.0f s, ETA %.0f s\n", label_.c_str(), 100.0 * fraction,

@@ -15,6 +15,8 @@
 #include <cmath>
 #include <cstdio>
 #include <exception>
+#include <limits>
+#include <string>
 
 int main(int argc, char** argv) {
   CLI::App app{"smc-render: a volumetric path tracer with a sequential Monte Carlo radiance cache"};
@@ -200,11 +202,22 @@ int main(int argc, char** argv) {
     const auto& st = session.stats();
     const double secs = session.seconds();
     session.end_stage();  // the records of a last, partial stage
+    // the estimator as the integrator resolved its automatic choices
+    const render::integrator_settings& used = session.integrator_used();
+    std::string how = estimator;
+    if (used.kind == render::estimator_kind::ray_cv) {
+      char split[32];
+      std::snprintf(split, sizeof split, "%g", double(used.camera_split));
+      how += std::string(" (camera split ") + split + ", " + render::estimator_name(*used.deep) +
+             " below)";
+    }
+    if (session.uses_cache() && used.cache_bounces < std::numeric_limits<int>::max() &&
+        used.kind != render::estimator_kind::ray_march)
+      how += ", plain MC after " + std::to_string(used.cache_bounces) + " scattering(s)";
     std::printf(
         "scene %s, albedo %.2f, %dx%d, estimator %s, strategy %s%s, %s learning, threads %d\n",
-        scene.name.c_str(), double(scene.albedo), width, height,
-        (estimator == "ray-cv" ? estimator + " (deep " + deep + ")" : estimator).c_str(),
-        strategy.c_str(), settings.nee ? " + NEE" : "", learning.c_str(), threads);
+        scene.name.c_str(), double(scene.albedo), width, height, how.c_str(), strategy.c_str(),
+        settings.nee ? " + NEE" : "", learning.c_str(), threads);
     std::printf(
         "time %.3f s, %d spp, %.3g paths/s, %.3g vertices/s, %.2f vertices/path, max weight %.1f\n",
         secs, session.spp(), double(st.paths) / secs, double(st.vertices) / secs,

@@ -86,6 +86,7 @@ class render_session {
       using S = decltype(strategy);
       uses_cache_ = S::uses_cache;
       auto integ = std::make_shared<integrator<S>>(scene_, *cache_, opt_.integrator);
+      resolved_ = integ->settings();
       trace_ = [this, integ](const ray& r, smc::pcg32& rng, path_stats& st, int thread,
                              std::uint64_t key, const pixel_guide& guide) {
         if (opt_.learning == learning_mode::immediate) {
@@ -198,6 +199,9 @@ class render_session {
   // mean: uncorrelated, which lets a test estimate the variance of their average.
   const std::vector<double>& pass_means() const { return pass_means_; }
   bool uses_cache() const { return uses_cache_; }
+  // The integrator's settings as it resolved them (render_options::integrator's automatic
+  // choices made).
+  const integrator_settings& integrator_used() const { return resolved_; }
   const smc::radiance_cache<glm::vec3>& cache() const { return *cache_; }
 
   // Per-pixel standard error of the mean, from the sample variance: meaningful when a pixel's
@@ -236,6 +240,7 @@ class render_session {
   std::unique_ptr<thread_pool> pool_;
   std::vector<double> pass_means_;
   path_stats stats_;
+  integrator_settings resolved_;
   bool uses_cache_ = false;
   int spp_ = 0;
   double seconds_ = 0.0;

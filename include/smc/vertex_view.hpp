@@ -73,8 +73,8 @@ class vertex_view {
     if (Strategy::importance_sampling && !(u.x < eps_)) {  // the cache component
       const float ux = eps_ > 0.0f ? detail::remap(u.x, eps_, 1.0f - eps_) : u.x;
       const auto s = leaf_.sample({ux, u.y, u.z});
-      const float p = eps_ > 0.0f ? (1.0f - eps_) * s.pdf + eps_ * phase_->pdf(wo_, s.direction)
-                                  : s.pdf;
+      const float p =
+          eps_ > 0.0f ? (1.0f - eps_) * s.pdf + eps_ * phase_->pdf(wo_, s.direction) : s.pdf;
       return {s.direction, s.st, s.cell, p};
     }
     const phase_sample ps = phase_->sample(wo_, uv);

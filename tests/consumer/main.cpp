@@ -17,7 +17,8 @@ int main() {
   const int n = 200000;
   for (int i = 0; i < n; ++i) {
     const glm::vec3 x(rng.next_float() - 0.5f, rng.next_float() - 0.5f, 0.0f);
-    const auto s = estimator.begin(x, {0, 0, 1}, phase, {rng.next_float(), rng.next_float(), rng.next_float()});
+    const auto s = estimator.begin(x, {0, 0, 1}, phase,
+                                   {rng.next_float(), rng.next_float(), rng.next_float()});
     const glm::vec3 L(2.0f * rng.next_float());  // a constant field with noise: ∫ L Φ = 1
     sum += double(estimator.finish(s, L, recorder).x);
   }
