@@ -22,7 +22,8 @@ target_compile_features(smc INTERFACE cxx_std_17)
 target_include_directories(smc INTERFACE
   $<BUILD_INTERFACE:${CMAKE_CURRENT_SOURCE_DIR}/include>
   $<INSTALL_INTERFACE:${CMAKE_INSTALL_INCLUDEDIR}>)
-target_link_libraries(smc INTERFACE glm::glm)
+# Threads: recorder.hpp's merge_stage runs std::threads by default
+target_link_libraries(smc INTERFACE glm::glm Threads::Threads)
 
 # ---- warnings for everything this project compiles itself (never forced on consumers) -----
 if(PROJECT_IS_TOP_LEVEL)

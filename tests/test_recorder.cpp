@@ -110,6 +110,29 @@ TEST_CASE("staged recorder buffers, counts rejections and clears", "[recorder]")
   CHECK(buffers[0].peak_records() == 1);
 }
 
+TEST_CASE("a record before begin_path is rejected and counted, not given a key", "[recorder]") {
+  radiance_cache<glm::vec3> cache(config());
+  const inscatter_estimator<is1_cv2> est(cache);
+  std::vector<staged_recorder<glm::vec3>> buffers(1);
+  const isotropic_phase iso;
+  const auto s = est.begin({0, 0, 0}, {0, 0, 1}, iso, {0.5f, 0.5f, 0.5f});
+  est.finish(s, glm::vec3(1.0f), buffers[0]);  // no path begun
+  CHECK(buffers[0].records().empty());
+  CHECK(buffers[0].unkeyed() == 1);
+  buffers[0].begin_path(3);
+  est.finish(s, glm::vec3(1.0f), buffers[0]);
+  REQUIRE(buffers[0].records().size() == 1);
+  const auto summary = merge_stage(cache, buffers);
+  CHECK(summary.records == 1);
+  CHECK(summary.rejected == 1);
+  CHECK(summary.unkeyed == 1);
+  CHECK(cache.stats().rejected_records == 1);
+  // the merge ended the path: a record of the next stage needs its own begin_path
+  est.finish(s, glm::vec3(1.0f), buffers[0]);
+  CHECK(buffers[0].records().empty());
+  CHECK(buffers[0].unkeyed() == 1);
+}
+
 TEST_CASE("a record kept across a merge in which its leaf split is stale, counted, dropped",
           "[recorder]") {
   radiance_cache<glm::vec3> cache(config());

@@ -171,6 +171,9 @@ class inscatter_estimator
   view_type<Phase> view(const glm::vec3& x, const glm::vec3& wo, const Phase& phase) const {
     return view_type<Phase>(cache_->view(x), phase, wo, eps_);
   }
+  template <typename Phase>
+  view_type<Phase> view(const glm::vec3&, const glm::vec3&,
+                        const Phase&&) const = delete;  // dangles
 
   // Fig. 2, first half: locate the leaf, draw ω_i, read G and g̃(ω_i) from that one state.
   template <typename Phase>

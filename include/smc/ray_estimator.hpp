@@ -237,6 +237,9 @@ class ray_estimator {
     return {snap.view(n), phase, -seg.direction, inscatter_.defensive()};
   }
   template <typename Phase>
+  vertex_view<Strategy, Spectrum, Phase> view(const segment&, std::uint32_t,
+                                              const Phase&&) const = delete;  // dangles
+  template <typename Phase>
   continuation scatter(const segment& seg, std::uint32_t j,
                        const vertex_view<Strategy, Spectrum, Phase>& v, const glm::vec3& u) const {
     return {inscatter_.begin(seg.position[j], v, u, &seg.phase), seg.g_prime[j],

@@ -6,7 +6,8 @@
 // staged_recorder buffers one thread's records during a stage, while the cache is immutable
 // and any number of threads query it without locks (each estimate's snapshot is then exact);
 // merge_stage() applies all buffers at the stage boundary in an order fixed by the keys the
-// renderer gave, then refines and rebuilds the query snapshot, so the result does not depend
+// renderer gave (begin_path: one unique key per path; a record of no begun path is rejected
+// and counted), then refines and rebuilds the query snapshot, so the result does not depend
 // on the number of threads.
 //
 // A staged record is 48 bytes for RGB float (key, index, leaf, cell, squared residual, L, g̃).
@@ -82,13 +83,23 @@ template <typename Spectrum = glm::vec3>
 class alignas(64) staged_recorder {
  public:
   // Starts a path: its records are keyed (key, 0), (key, 1), ... in the order they arrive,
-  // which for a fixed cache and fixed random numbers is the same on every run.
+  // which for a fixed cache and fixed random numbers is the same on every run. Call it once
+  // per path, before its first record, with a key unique within the stage (e.g. the pixel
+  // index and sample number): the merge order, and so the cache, is then independent of the
+  // number of threads. A record before the first begin_path of a stage (clear() ends the
+  // path) has no key that fixes its place: it is rejected and counted (unkeyed()).
   void begin_path(std::uint64_t key) {
     key_ = key;
     next_ = 0;
+    begun_ = true;
   }
   template <cv_order Order>
   void record(const vertex_record<Spectrum>& r) {
+    if (!begun_) {
+      ++rejected_;
+      ++unkeyed_;
+      return;
+    }
     buffer_.push_back({key_, next_++, r.leaf, r.cell, r.residual2, r.radiance, r.control});
   }
   // Reserves room for n records (e.g. the previous stage's peak) so a stage allocates nothing.
@@ -96,25 +107,31 @@ class alignas(64) staged_recorder {
   void reject() { ++rejected_; }
 
   const std::vector<staged_record<Spectrum>>& records() const { return buffer_; }
+  // Records rejected this stage (NaN/Inf radiance, and records of no begun path), and the
+  // latter alone.
   std::uint64_t rejected() const { return rejected_; }
+  std::uint64_t unkeyed() const { return unkeyed_; }
   std::size_t peak_records() const { return peak_; }
-  // Empties the buffer, keeping its allocation for the next stage.
+  // Empties the buffer, keeping its allocation for the next stage; ends the current path.
   void clear() {
     peak_ = std::max(peak_, buffer_.size());
     buffer_.clear();
-    rejected_ = 0;
+    rejected_ = unkeyed_ = 0;
+    begun_ = false;
   }
 
  private:
   std::vector<staged_record<Spectrum>> buffer_;
-  std::uint64_t key_ = 0, rejected_ = 0;
+  std::uint64_t key_ = 0, rejected_ = 0, unkeyed_ = 0;
   std::uint32_t next_ = 0;
+  bool begun_ = false;
   std::size_t peak_ = 0;
 };
 
 // What one stage boundary did.
 struct stage_summary {
-  std::uint64_t records = 0, rejected = 0, stale = 0, leaves_touched = 0;
+  // rejected includes unkeyed: records made before their recorder's begin_path
+  std::uint64_t records = 0, rejected = 0, unkeyed = 0, stale = 0, leaves_touched = 0;
 };
 
 // Runs f(i) for i in [0, n) on up to `threads` std::threads (the default executor of
@@ -149,7 +166,10 @@ stage_summary merge_stage(radiance_cache<Spectrum>& cache,
   std::size_t total = 0;
   for (const auto& b : buffers) total += b.records().size();
   stage_summary summary;
-  for (const auto& b : buffers) summary.rejected += b.rejected();
+  for (const auto& b : buffers) {
+    summary.rejected += b.rejected();
+    summary.unkeyed += b.unkeyed();
+  }
   // Counting sort by leaf (node ids beyond the tree are stale: one bucket at the end), then
   // by key within each leaf.
   const std::uint32_t nodes = std::uint32_t(cache.tree().node_count());

@@ -49,6 +49,7 @@ class vertex_view {
         phase_(&phase),
         wo_(safe_normalize(wo)),
         eps_(Strategy::importance_sampling ? detail::clamp_defensive(defensive) : 1.0f) {}
+  vertex_view(leaf_view<Spectrum>, const Phase&&, const glm::vec3&, float) = delete;  // dangles
 
   const leaf_view<Spectrum>& leaf() const { return leaf_; }
   const Phase& phase_function() const { return *phase_; }
