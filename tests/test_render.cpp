@@ -417,14 +417,17 @@ TEST_CASE("window: every estimator x strategy and bdpt are unbiased against plai
 // passes at 8 × 8, so that ASan and UBSan still see every code path they take.
 TEST_CASE("cloud and window: every configuration renders a finite image (sanitizer coverage)",
           "[render]") {
+  // 8 passes: the cache refines (the deeper leaves' code runs too)
   auto check_finite = [](const world& scene, render_options o, const char* what) {
     o.width = o.height = 8;
-    const image img = render_spp(scene, o, 4);
+    render_session s(scene, o);
+    for (int i = 0; i < 8; ++i) s.run_pass();
     int bad = 0;
-    for (const auto& p : img.pixels) bad += int(!std::isfinite(p.x + p.y + p.z));
+    for (const auto& p : s.mean().pixels) bad += int(!std::isfinite(p.x + p.y + p.z));
     INFO(scene.name << ": " << what << " " << estimator_name(o.integrator.kind) << " "
                     << o.strategy);
     CHECK(bad == 0);
+    if (s.uses_cache()) CHECK(s.cache().stats().splits > 0);
   };
   for (const char* name : {"cloud", "window"}) {
     const world scene = load_scene(name);
@@ -443,6 +446,8 @@ TEST_CASE("cloud and window: every configuration renders a finite image (sanitiz
       check_finite(cloud, o, "defaults");
       o.integrator.phase_aware = true;
       check_finite(cloud, o, "phase-aware");
+      o.integrator.deep = estimator_kind::ray_cv;
+      check_finite(cloud, o, "phase-aware, ray-cv below");
       o.integrator.phase_aware = false;
       o.integrator.deep = estimator_kind::free_flight;
       o.integrator.cache_bounces = kind == estimator_kind::ray_cv ? 1 << 20 : 2;

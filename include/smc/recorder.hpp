@@ -130,8 +130,8 @@ class alignas(64) staged_recorder {
 
 // What one stage boundary did.
 struct stage_summary {
-  // rejected includes unkeyed: records made before their recorder's begin_path
-  std::uint64_t records = 0, rejected = 0, unkeyed = 0, stale = 0, leaves_touched = 0;
+  std::uint64_t records = 0, rejected = 0, stale = 0, leaves_touched = 0;
+  std::uint64_t unkeyed = 0;  // of the rejected: records made before their path's begin_path
 };
 
 // Runs f(i) for i in [0, n) on up to `threads` std::threads (the default executor of
