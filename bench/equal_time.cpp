@@ -15,9 +15,9 @@
 // A configuration is "name: key=value ...", keys: strategy, estimator, knots, deep-knots,
 // level, step, defensive, threshold, max-depth, dir-depth, splitting (roulette|efficiency),
 // split (roulette: expected continuations per unit of W at the camera segment), s-max,
-// learning (staged|immediate), stage-spp, nee (0|1), surface-defensive, phase-aware (0|1),
-// deep (auto|ray-cv|free-flight: the estimator below the camera segment), max-bounces,
-// cache-bounces (0: auto).
+// learning (staged|immediate), stage-spp, nee (0|1), surface-defensive, phase-aware
+// (0|1|auto: on iff g ≠ 0), deep (auto|ray-cv|free-flight: the estimator below the camera
+// segment), max-bounces, cache-bounces (0: auto).
 // Unset keys keep smc-render's defaults.
 #include "image.hpp"
 #include "progress.hpp"
@@ -29,6 +29,7 @@
 #include <cmath>
 #include <cstdio>
 #include <fstream>
+#include <optional>
 #include <sstream>
 #include <stdexcept>
 
@@ -95,8 +96,9 @@ configuration parse(const std::string& text, const render::render_options& base)
       if (v != "0" && v != "1") throw std::invalid_argument("nee must be 0 or 1: " + v);
       o.integrator.nee = v == "1";
     } else if (k == "phase-aware") {
-      if (v != "0" && v != "1") throw std::invalid_argument("phase-aware must be 0 or 1: " + v);
-      o.integrator.phase_aware = v == "1";
+      if (v != "0" && v != "1" && v != "auto")
+        throw std::invalid_argument("phase-aware must be 0, 1 or auto: " + v);
+      o.integrator.phase_aware = v == "auto" ? std::nullopt : std::optional<bool>(v == "1");
     } else if (k == "max-bounces") {
       o.integrator.max_bounces = std::stoi(v);
       if (o.integrator.max_bounces < 0) throw std::invalid_argument("max-bounces must be >= 0");

@@ -377,9 +377,11 @@ TEST_CASE("the callback wrapper equals begin + trace + finish", "[estimator]") {
 TEST_CASE("a vertex view's pdf(w) is the density its sample() draws with (chi2)", "[estimator]") {
   // The defensive mixture (1 - ε)·p_cache + ε·p_HG of a learned, peaked leaf, against the
   // view's own pdf integrated over a fine (s, t) histogram; and pdf(ω) at each sampled ω equals
-  // the sample's pdf (the sample_x / x_pdf pair a renderer's MIS weights rely on).
+  // the sample's pdf (the sample_x / x_pdf pair a renderer's MIS weights rely on). The same
+  // for the phase-aware view, whose cache component is the product q_k·Φ(ω_o, ω_k).
+  const bool product = GENERATE(false, true);
   radiance_cache<glm::vec3> cache(test_config(16.0));
-  const inscatter_estimator<is1_cv2> est(cache, 0.25f);
+  const inscatter_estimator<is1_cv2> est(cache, 0.25f, product);
   immediate_recorder<> rec(cache);
   const henyey_greenstein hg(0.6f);
   const glm::vec3 wo = glm::normalize(glm::vec3(0.3f, 0.2f, -0.9f));
@@ -390,8 +392,10 @@ TEST_CASE("a vertex view's pdf(w) is the density its sample() draws with (chi2)"
                              {rng.next_float(), rng.next_float(), rng.next_float()});
     est.finish(s, smc_test::field(field_kind::lobe, s.direction()), rec);
   }
-  const auto view = est.view(x, wo, hg);
+  phase_table table;
+  const auto view = product ? est.view(x, wo, hg, table) : est.view(x, wo, hg);
   REQUIRE_FALSE(view.leaf().uniform());
+  REQUIRE(view.product() == product);
   const grid_shape bins{128, 64};
   std::vector<double> observed(bins.cells(), 0.0);
   const int samples = 1000000;
@@ -406,7 +410,8 @@ TEST_CASE("a vertex view's pdf(w) is the density its sample() draws with (chi2)"
   const auto res = smc_test::direction_chi2(
       observed, [&](const glm::vec3& w) { return view.pdf(w); }, bins, total);
   CHECK(std::abs(total - 1.0) <= 2e-3);
-  INFO("chi2 " << res.statistic << " dof " << res.dof << " pdf mismatches " << mismatch);
+  INFO((product ? "product" : "mixture")
+       << ": chi2 " << res.statistic << " dof " << res.dof << " pdf mismatches " << mismatch);
   CHECK(res.p_value >= smc_test::test_alpha);
   CHECK(double(mismatch) <= 1e-4 * samples);
 }

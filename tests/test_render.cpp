@@ -374,6 +374,8 @@ TEST_CASE("cloud: the phase-aware and free-flight-below variants and bdpt are un
   for (const char* strategy : {"is0_cv2", "is1_cv2"}) {
     c.check(strategy, estimator_kind::free_flight, true);
     c.check(strategy, estimator_kind::ray_cv, true);
+    // the defaults in the cloud: phase-aware, free flight below the camera segment
+    c.check(strategy, estimator_kind::ray_cv, true, estimator_kind::free_flight);
   }
   for (const char* strategy : {"mc", "is0_cv2", "is1_cv2"})
     c.check(strategy, estimator_kind::ray_cv, false, estimator_kind::free_flight);
@@ -453,6 +455,24 @@ TEST_CASE("cloud and window: every configuration renders a finite image (sanitiz
       o.integrator.cache_bounces = kind == estimator_kind::ray_cv ? 1 << 20 : 2;
       check_finite(cloud, o, "free flight below, cache limited");
     }
+}
+
+// The phase-aware control variates and product sampling: unset, on iff the medium's phase
+// function is anisotropic; an explicit choice is kept.
+TEST_CASE("phase-aware by default in anisotropic media only", "[render]") {
+  const world cloud = load_scene("cloud"), testbed;
+  REQUIRE(cloud.anisotropy != 0.0f);
+  REQUIRE(testbed.anisotropy == 0.0f);
+  smc::radiance_cache_config cfg;
+  cfg.bounds = cloud.box;
+  const smc::radiance_cache<glm::vec3> cache(cfg);
+  integrator_settings s;
+  CHECK(*integrator<smc::is1_cv2>(cloud, cache, s).settings().phase_aware);
+  CHECK_FALSE(*integrator<smc::is1_cv2>(testbed, cache, s).settings().phase_aware);
+  s.phase_aware = false;
+  CHECK_FALSE(*integrator<smc::is1_cv2>(cloud, cache, s).settings().phase_aware);
+  s.phase_aware = true;
+  CHECK(*integrator<smc::is1_cv2>(testbed, cache, s).settings().phase_aware);
 }
 
 // The deep estimator: unset, free flight below the camera segment in a voxel medium (at most

@@ -28,11 +28,12 @@
 // runs (of the camera segment only, by default: settings.deep; the vertices of the free flight
 // below it then trace plainly, settings.cache_bounces). The sun (a directional light) is
 // sampled at every vertex, like NEE, never hit. The phase function is the scene's Henyey-Greenstein
-// g (isotropic at 0); settings.phase_aware switches the in-scatter and ray control variates to
-// their phase-weighted forms. Thin panes (scene.hpp) are crossed by rays and shadow rays,
-// multiplying what they carry. bdpt: bidirectional path tracing (bdpt.hpp), no cache (strategy mc),
-// for comparisons. Paths are cut after max_bounces scattering events (1000 by default: never
-// reached in the scenes, documented as the only approximation).
+// g (isotropic at 0); settings.phase_aware (by default: when g ≠ 0) switches the in-scatter
+// and ray control variates to their phase-weighted forms, and is1 to the product q_k·Φ_k. Thin
+// panes (scene.hpp) are crossed by rays and shadow rays, multiplying what they carry. bdpt:
+// bidirectional path tracing (bdpt.hpp), no cache (strategy mc), for comparisons. Paths are cut
+// after max_bounces scattering events (1000 by default: never reached in the scenes, documented as
+// the only approximation).
 #pragma once
 
 #include "bdpt.hpp"
@@ -117,9 +118,10 @@ struct integrator_settings {
   // surfaces: ε of the mixture (1 - ε)·p_cache + ε·p_cosine (bounds the weight by ρ/ε)
   float surface_defensive = 0.3f;
   bool nee = false;  // next-event estimation of the emitters, MIS (balance) with the tracing
-  // the in-scatter estimates' control variate c_k·Φ(ω_o, ω_k) (smc::inscatter_estimator): for
-  // anisotropic phase functions (method.md, "Anisotropy")
-  bool phase_aware = false;
+  // the in-scatter estimates' control variate c_k·Φ(ω_o, ω_k) and is1's product sampling
+  // q_k·Φ_k (smc::inscatter_estimator; method.md, "Anisotropy"); unset: on iff the medium's
+  // phase function is anisotropic (g ≠ 0)
+  std::optional<bool> phase_aware;
   // free flight: from this many collisions on, Russian roulette (continue with probability α)
   // ends paths that only absorption would end (a closed room)
   int roulette_depth = 8;
@@ -154,16 +156,16 @@ class integrator {
   integrator(const world& scene, const cache_type& cache, const integrator_settings& s)
       : scene_(scene),
         cache_(cache),
-        settings_(s),
+        settings_(with_phase_aware(scene, s)),
         nee_(s.nee && scene.has_surfaces() && scene.surfaces->light_count() > 0),
         sun_(scene.has_sun()),
         voxels_(scene.density.get()),
         phase_(scene.anisotropy),
-        inscatter_(cache, s.defensive, s.phase_aware),
+        inscatter_(cache, s.defensive, *settings_.phase_aware),
         surface_(cache, s.surface_defensive),
         step_(cache, s.defensive),
-        ray_(cache, ray_config(s)),
-        deep_(cache, ray_config(s, true)),
+        ray_(cache, ray_config(settings_)),
+        deep_(cache, ray_config(settings_, true)),
         bdpt_(scene, s.roulette_depth, s.max_bounces) {
     if (!(settings_.camera_split > 0.0f)) settings_.camera_split = auto_camera_split(scene);
     if (!settings_.deep) settings_.deep = auto_deep(scene, settings_.splitting);
@@ -194,6 +196,12 @@ class integrator {
   // bounces).
   const integrator_settings& settings() const { return settings_; }
 
+  // s with phase_aware resolved: unset, on iff the medium is anisotropic.
+  static integrator_settings with_phase_aware(const world& scene, integrator_settings s) {
+    if (!s.phase_aware) s.phase_aware = scene.anisotropy != 0.0f;
+    return s;
+  }
+
   // The camera split of camera_split = 0.
   static float auto_camera_split(const world& scene) { return scene.has_surfaces() ? 2.0f : 5.0f; }
   // The deep estimator when unset.
@@ -212,7 +220,7 @@ class integrator {
   static smc::ray_cv_config ray_config(const integrator_settings& s, bool deep = false) {
     smc::ray_cv_config c;
     c.defensive = s.defensive;
-    c.phase_aware = s.phase_aware;
+    c.phase_aware = s.phase_aware.value_or(false);
     const int knots = deep && s.deep_knots > 0 ? s.deep_knots : s.knots;
     c.control = knots > 0 ? smc::ray_cv_config::control_kind::knots
                           : smc::ray_cv_config::control_kind::octree;
@@ -399,8 +407,9 @@ class integrator {
     const bool cached = Strategy::uses_cache && cache_at(bounce);
     if constexpr (Strategy::uses_cache) {
       if (cached) {
-        const auto v = inscatter_.view(x, -r.d, phase_);
-        s = inscatter_.begin(x, v, next3(rng));
+        smc::phase_table table;  // phase-aware: Φ at the cell centres (is1: the product)
+        const auto v = inscatter_.view(x, -r.d, phase_, table);
+        s = inscatter_.begin(x, v, next3(rng), &table);
         direct = light_events(
             x, -r.d, phase_, [&](const glm::vec3& w) { return v.pdf(w); }, rng);
       }

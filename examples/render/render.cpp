@@ -96,8 +96,12 @@ int main(int argc, char** argv) {
   app.add_option("--surface-defensive", settings.surface_defensive,
                  "is1 mixture weight of cosine sampling at surface vertices")
       ->check(CLI::Range(0.0f, 1.0f));
-  app.add_flag("--phase-aware", settings.phase_aware,
-               "in-scatter control variate c_k x phase(w_k) (anisotropic media)");
+  bool phase_aware_on = false, phase_aware_off = false;
+  auto* aware = app.add_flag("--phase-aware", phase_aware_on,
+                             "control variates c_k x phase(w_k) and is1 sampling of q_k x "
+                             "phase(w_k) (default: on iff the medium is anisotropic)");
+  app.add_flag("--no-phase-aware", phase_aware_off, "the paper's control variate and sampling")
+      ->excludes(aware);
   app.add_flag("--nee", settings.nee,
                "next-event estimation of the emitters (MIS, balance heuristic); free-flight and "
                "ray-cv");
@@ -156,6 +160,7 @@ int main(int argc, char** argv) {
       throw std::invalid_argument("bad --deep-estimator");
     settings.splitting = splitting == "efficiency" ? render::splitting_kind::efficiency
                                                    : render::splitting_kind::roulette;
+    if (phase_aware_on || phase_aware_off) settings.phase_aware = phase_aware_on;
     opt.integrator = settings;
     opt.cache.threshold = threshold;
     opt.cache.max_depth = max_depth;
@@ -214,6 +219,7 @@ int main(int argc, char** argv) {
     if (session.uses_cache() && used.cache_bounces < std::numeric_limits<int>::max() &&
         used.kind != render::estimator_kind::ray_march)
       how += ", plain MC after " + std::to_string(used.cache_bounces) + " scattering(s)";
+    if (session.uses_cache() && used.phase_aware.value_or(false)) how += ", phase-aware";
     std::printf(
         "scene %s, albedo %.2f, %dx%d, estimator %s, strategy %s%s, %s learning, threads %d\n",
         scene.name.c_str(), double(scene.albedo), width, height, how.c_str(), strategy.c_str(),

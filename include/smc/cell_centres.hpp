@@ -52,9 +52,11 @@ class cell_centre_table {
 };
 
 // Φ(ω_o, ω_k) at the cell centres of one shape, computed once for many vertices of the same
-// ω_o (a ray segment's knots and forced points); the phase-aware G reads it for that shape.
+// ω_o (a ray segment's knots and forced points); the phase-aware G reads it for that shape,
+// and is1 samples the product q_k·Φ_k from it (vertex_view). Capacity: the phase-aware
+// control variate's default cell limit (inscatter_estimator's max_cv_cells).
 struct phase_table {
-  static constexpr std::uint32_t capacity = 256;
+  static constexpr std::uint32_t capacity = 512;
   grid_shape shape{0, 0};  // empty
   float value[capacity];
 };

@@ -174,6 +174,21 @@ class inscatter_estimator
   template <typename Phase>
   view_type<Phase> view(const glm::vec3&, const glm::vec3&,
                         const Phase&&) const = delete;  // dangles
+  // The same, phase-aware: fills `table` with Φ(ω_o, ·) at the leaf's cell centres, which
+  // is1 then samples the product q_k·Φ_k with (vertex_view) and begin(x, v, u, &table) reads
+  // G from. Not phase-aware (or a shape not tabulated): the view above, `table` left empty.
+  // The table must outlive the view.
+  template <typename Phase>
+  view_type<Phase> view(const glm::vec3& x, const glm::vec3& wo, const Phase& phase,
+                        phase_table& table) const {
+    const leaf_view<Spectrum> l = cache_->view(x);
+    table.shape = {0, 0};
+    fill(table, l.shape(), phase, safe_normalize(wo));
+    return view_type<Phase>(l, phase, wo, eps_, &table);
+  }
+  template <typename Phase>
+  view_type<Phase> view(const glm::vec3&, const glm::vec3&, const Phase&&,
+                        phase_table&) const = delete;  // dangles
 
   // Fig. 2, first half: locate the leaf, draw ω_i, read G and g̃(ω_i) from that one state.
   template <typename Phase>
@@ -181,6 +196,9 @@ class inscatter_estimator
                const glm::vec3& u) const {
     if constexpr (!Strategy::uses_cache) {
       return begin_phase(x, wo, phase, u);
+    } else if (Strategy::importance_sampling && phase_aware()) {
+      phase_table table;  // the product's Φ_k, and G's
+      return begin(x, view(x, wo, phase, table), u, &table);
     } else {
       return begin(x, view(x, wo, phase), u);
     }

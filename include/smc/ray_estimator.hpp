@@ -234,7 +234,8 @@ class ray_estimator {
     // immediate learning may have refined the leaf since begin(): then locate again
     const auto& snap = cache_->snapshot();
     const std::uint32_t n = snap.is_leaf(seg.leaf[j]) ? seg.leaf[j] : snap.locate(seg.position[j]);
-    return {snap.view(n), phase, -seg.direction, inscatter_.defensive()};
+    // phase-aware is1: the product with the segment's Φ table where the leaf has its shape
+    return {snap.view(n), phase, -seg.direction, inscatter_.defensive(), &seg.phase};
   }
   template <typename Phase>
   vertex_view<Strategy, Spectrum, Phase> view(const segment&, std::uint32_t,

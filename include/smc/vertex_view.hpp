@@ -1,6 +1,9 @@
 // One scattering vertex as a strategy sees it (§4.5, Fig. 2): the leaf at x located once, the
 // phase function at ω_o, and the strategy's sampling distribution of the trace direction:
 //   is1: the defensive mixture p = (1 - ε)·p_cache + ε·p_phase (method.md, "Estimators");
+//        given Φ(ω_o, ω_k) at the leaf's cell centres (a phase_table, phase-aware), p_cache
+//        becomes the product p_k ∝ q_k·Φ(ω_o, ω_k), constant over cell k (method.md,
+//        "Anisotropy");
 //   is0: p = p_phase;
 // with the control variate g̃ of the strategy's order and G = ∫ g̃/4π (0 for cv0).
 // sample(u) and pdf(ω) are a sample_x / x_pdf pair: pdf(ω) is the density sample() draws ω
@@ -9,11 +12,13 @@
 // (estimator.hpp, ray_estimator.hpp) are built on this view.
 #pragma once
 
+#include "smc/cell_centres.hpp"
 #include "smc/phase.hpp"
 #include "smc/snapshot.hpp"
 #include "smc/strategy.hpp"
 
 #include <cstdint>
+#include <limits>
 
 namespace smc {
 
@@ -50,11 +55,28 @@ class vertex_view {
         wo_(safe_normalize(wo)),
         eps_(Strategy::importance_sampling ? detail::clamp_defensive(defensive) : 1.0f) {}
   vertex_view(leaf_view<Spectrum>, const Phase&&, const glm::vec3&, float) = delete;  // dangles
+  // is1 with the product p_k ∝ q_k·Φ_k, Φ_k = product->value[k] (Φ at the cell centres, for
+  // this ω_o; cell_centres.hpp): O(N) here and per sample. A table of another shape, an is0
+  // strategy or a zero product leave the cache's own p_k. The table must outlive the view.
+  vertex_view(leaf_view<Spectrum> leaf, const Phase& phase, const glm::vec3& wo, float defensive,
+              const phase_table* product)
+      : vertex_view(leaf, phase, wo, defensive) {
+    if (!Strategy::importance_sampling || !product || product->shape != leaf_.shape()) return;
+    product_ = product;
+    double total = 0.0;
+    for (std::uint32_t k = 0; k < leaf_.shape().cells(); ++k) total += product_weight(k);
+    product_total_ = total;
+    if (!(total > 0.0) || !(total < std::numeric_limits<double>::infinity())) product_ = nullptr;
+  }
+  vertex_view(leaf_view<Spectrum>, const Phase&&, const glm::vec3&, float,
+              const phase_table*) = delete;  // dangles
 
   const leaf_view<Spectrum>& leaf() const { return leaf_; }
   const Phase& phase_function() const { return *phase_; }
   const glm::vec3& wo() const { return wo_; }
   float defensive() const { return eps_; }
+  // true: the cache component is the product with Φ (the constructor with a phase_table)
+  bool product() const { return product_ != nullptr; }
 
   // G (0 for cv0) and g̃ at a direction or (s, t) (0 for cv0); the control variate of the
   // in-scatter integral is g = g̃/4π, whose integral is G.
@@ -73,6 +95,12 @@ class vertex_view {
     const glm::vec2 uv{u.y, u.z};
     if (Strategy::importance_sampling && !(u.x < eps_)) {  // the cache component
       const float ux = eps_ > 0.0f ? detail::remap(u.x, eps_, 1.0f - eps_) : u.x;
+      if (product_) {
+        const std::uint32_t k = product_cell(ux);
+        const glm::vec2 st = sample_cell_st(k, leaf_.shape(), uv);
+        const glm::vec3 w = st_to_direction(st);
+        return {w, st, k, mixture(k, phase_->pdf(wo_, w))};
+      }
       const auto s = leaf_.sample({ux, u.y, u.z});
       const float p =
           eps_ > 0.0f ? (1.0f - eps_) * s.pdf + eps_ * phase_->pdf(wo_, s.direction) : s.pdf;
@@ -92,13 +120,41 @@ class vertex_view {
  private:
   float mixture(std::uint32_t cell, float phase_pdf) const {
     if (!Strategy::importance_sampling || !(eps_ < 1.0f)) return phase_pdf;
-    return (1.0f - eps_) * leaf_.cell_pdf(cell) + eps_ * phase_pdf;
+    const float cache_pdf = product_ ? product_cell_pdf(cell) : leaf_.cell_pdf(cell);
+    return (1.0f - eps_) * cache_pdf + eps_ * phase_pdf;
+  }
+  // q_k·Φ_k (q_k = 1 while the leaf samples uniformly).
+  double product_weight(std::uint32_t k) const {
+    const double q = leaf_.uniform() ? 1.0 : double(leaf_.pdf_coefficient(k));
+    const double phi = double(product_->value[k]);
+    return q > 0.0 && phi > 0.0 ? q * phi : 0.0;
+  }
+  // The cell of CDF value u: the first k whose running sum (in the constructor's order)
+  // exceeds u·Σ; never a cell of zero weight.
+  std::uint32_t product_cell(float u) const {
+    const double target = double(u) * product_total_;
+    double sum = 0.0;
+    std::uint32_t last = 0;
+    for (std::uint32_t k = 0; k < leaf_.shape().cells(); ++k) {
+      const double w = product_weight(k);
+      if (!(w > 0.0)) continue;
+      sum += w;
+      last = k;
+      if (target < sum) return k;
+    }
+    return last;  // u·Σ rounded up to Σ
+  }
+  // The product's density in cell k: (q_k·Φ_k / Σ)·N/4π.
+  float product_cell_pdf(std::uint32_t k) const {
+    return float(product_weight(k) / product_total_) * float(leaf_.shape().cells()) * inv_four_pi;
   }
 
   leaf_view<Spectrum> leaf_;
   const Phase* phase_;
   glm::vec3 wo_;
   float eps_;  // is0: 1 (all phase sampling)
+  const phase_table* product_ = nullptr;
+  double product_total_ = 0.0;  // Σ_k q_k·Φ_k
 };
 
 }  // namespace smc
