@@ -396,6 +396,12 @@ TEST_CASE("a vertex view's pdf(w) is the density its sample() draws with (chi2)"
   const auto view = product ? est.view(x, wo, hg, table) : est.view(x, wo, hg);
   REQUIRE_FALSE(view.leaf().uniform());
   REQUIRE(view.product() == product);
+  if (product) {  // ε = 0 is raised for the product: the phase function keeps its support
+    const inscatter_estimator<is1_cv2> no_defensive(cache, 0.0f, true);
+    phase_table t0;
+    CHECK(no_defensive.view(x, wo, hg, t0).defensive() == min_product_defensive);
+    CHECK(no_defensive.view(x, wo, hg).defensive() == 0.0f);
+  }
   const grid_shape bins{128, 64};
   std::vector<double> observed(bins.cells(), 0.0);
   const int samples = 1000000;

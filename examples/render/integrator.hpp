@@ -289,6 +289,21 @@ class integrator {
     if (!(max_component(vis) > 0.0f)) return glm::vec3(0.0f);
     return scene_.sun.radiance * vis * (f * transmittance(shadow, inf, rng));
   }
+  // A free-flight vertex's in-scatter sample from the cache, and its light samples weighted by
+  // the view's pdf. Not inlined: its 2-KB phase table then stays out of free_flight's frame,
+  // which the recursion keeps once per bounce.
+  [[gnu::noinline]] smc::inscatter_sample<glm::vec3> cached_vertex(const glm::vec3& x,
+                                                                   const glm::vec3& wo,
+                                                                   smc::pcg32& rng,
+                                                                   glm::vec3& direct) const {
+    smc::phase_table table;  // phase-aware: Φ at the cell centres (is1: the product)
+    const auto v = inscatter_.view(x, wo, phase_, table);
+    const smc::inscatter_sample<glm::vec3> s = inscatter_.begin(x, v, next3(rng), &table);
+    direct = light_events(
+        x, wo, phase_, [&](const glm::vec3& w) { return v.pdf(w); }, rng);
+    return s;
+  }
+
   // Every light sample of a vertex: the emitters' (with NEE) and the sun's (if any).
   template <typename Lobe, typename TracePdf>
   glm::vec3 light_events(const glm::vec3& x, const glm::vec3& wo, const Lobe& lobe,
@@ -405,15 +420,7 @@ class integrator {
     glm::vec3 direct(0.0f);
     smc::inscatter_sample<glm::vec3> s;
     const bool cached = Strategy::uses_cache && cache_at(bounce);
-    if constexpr (Strategy::uses_cache) {
-      if (cached) {
-        smc::phase_table table;  // phase-aware: Φ at the cell centres (is1: the product)
-        const auto v = inscatter_.view(x, -r.d, phase_, table);
-        s = inscatter_.begin(x, v, next3(rng), &table);
-        direct = light_events(
-            x, -r.d, phase_, [&](const glm::vec3& w) { return v.pdf(w); }, rng);
-      }
-    }
+    if (cached) s = cached_vertex(x, -r.d, rng, direct);
     if (!cached) {  // plain MC: not recorded (begin_phase)
       s = inscatter_.begin_phase(x, -r.d, phase_, next3(rng));
       direct = light_events(

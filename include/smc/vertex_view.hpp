@@ -35,6 +35,9 @@ inline float clamp_defensive(float e) { return e > 0.0f ? (e < 1.0f ? e : 1.0f) 
 // The defensive mixture weight ε of is1 when none is given: bounds every importance weight
 // Φ/p by 1/ε (method.md, "Estimators": measured better at equal time than 0 on the test-bed).
 inline constexpr float default_defensive = 0.1f;
+// The least ε of a product view (vertex_view with a phase_table): the phase function alone
+// covers the parts of cells whose centre has Φ = 0.
+inline constexpr float min_product_defensive = 1e-3f;
 
 template <typename Strategy, typename Spectrum, typename Phase>
 class vertex_view {
@@ -57,11 +60,16 @@ class vertex_view {
   vertex_view(leaf_view<Spectrum>, const Phase&&, const glm::vec3&, float) = delete;  // dangles
   // is1 with the product p_k ∝ q_k·Φ_k, Φ_k = product->value[k] (Φ at the cell centres, for
   // this ω_o; cell_centres.hpp): O(N) here and per sample. A table of another shape, an is0
-  // strategy or a zero product leave the cache's own p_k. The table must outlive the view.
+  // strategy or a zero product leave the cache's own p_k. The table must outlive the view,
+  // and the view is valid until the cache next changes (immediate learning: a record into
+  // its leaf moves the q_k its normaliser Σ q_k·Φ_k was summed from).
   vertex_view(leaf_view<Spectrum> leaf, const Phase& phase, const glm::vec3& wo, float defensive,
               const phase_table* product)
       : vertex_view(leaf, phase, wo, defensive) {
     if (!Strategy::importance_sampling || !product || product->shape != leaf_.shape()) return;
+    // ε ≥ min_product_defensive: a cell whose centre has Φ = 0 (a phase function with zeros)
+    // gets no product samples, and Φ may be > 0 elsewhere in it
+    eps_ = eps_ > min_product_defensive ? eps_ : min_product_defensive;
     product_ = product;
     double total = 0.0;
     for (std::uint32_t k = 0; k < leaf_.shape().cells(); ++k) total += product_weight(k);
