@@ -401,6 +401,9 @@ TEST_CASE("a vertex view's pdf(w) is the density its sample() draws with (chi2)"
     phase_table t0;
     CHECK(no_defensive.view(x, wo, hg, t0).defensive() == min_product_defensive);
     CHECK(no_defensive.view(x, wo, hg).defensive() == 0.0f);
+    // importance sampling alone samples the product too; phase sampling (is0) never does
+    CHECK(inscatter_estimator<is1_cv0>(cache, 0.25f, true).view(x, wo, hg, t0).product());
+    CHECK_FALSE(inscatter_estimator<is0_cv2>(cache, 0.25f, true).view(x, wo, hg, t0).product());
   }
   const grid_shape bins{128, 64};
   std::vector<double> observed(bins.cells(), 0.0);

@@ -124,18 +124,20 @@ class inscatter_estimator
 
   // phase_aware (beyond the paper; method.md, "Anisotropy"): the control variate becomes the
   // cell-constant g(ω) = c_k·Φ(ω_o, ω_k), G = (4π/N)·Σ_k c_k·Φ(ω_o, ω_k) — exact for any
-  // phase function, and close to f = L·Φ where the default g = g̃/4π ignores Φ. O(N) per
-  // vertex; leaves of more than max_cv_cells cells (or non-power-of-two shapes) keep the
-  // default control variate.
+  // phase function, and close to f = L·Φ where the default g = g̃/4π ignores Φ — and is1
+  // samples the product q_k·Φ_k (vertex_view). O(N) per vertex; leaves of more than
+  // max_cv_cells cells (or non-power-of-two shapes) keep the defaults. Off for is0_cv0 (no
+  // cache).
   explicit inscatter_estimator(const cache_type& cache, float defensive = default_defensive,
                                bool phase_aware = false, std::uint32_t max_cv_cells = 512)
       : cache_(&cache),
         eps_(detail::clamp_defensive(defensive)),
-        centres_(phase_aware && Strategy::control_variate != cv_order::none ? max_cv_cells : 0) {}
+        centres_(phase_aware && Strategy::uses_cache ? max_cv_cells : 0) {}
 
   float defensive() const { return eps_; }
   bool phase_aware() const { return centres_.find({1, 1}) != nullptr; }
-  // The cell centres of the phase-aware control variate (empty unless phase_aware()).
+  // The cell centres of the phase-aware control variate and product (empty unless
+  // phase_aware()).
   const cell_centre_table& centres() const { return centres_; }
   // Fills t for shape and ω_o (left empty if the shape is not tabulated or too large).
   template <typename Phase>

@@ -175,9 +175,14 @@ class ray_estimator {
     } else {
       // cv0: no control variate; the leaves' residual moments still guide the policy
       piece_walk walk(pieces, count, t0, seg.weight, seg.transmittance);
-      const auto& info = snap.summary(snap.locate(o + walk.at(0.5f) * d));
+      const std::uint32_t node = snap.locate(o + walk.at(0.5f) * d);
+      const auto& info = snap.summary(node);
       seg.predicted_m2 = info.residual_m2;
       seg.young = info.residual_count;
+      // phase-aware is1_cv0: Φ at the middle leaf's cell centres, for the continuations'
+      // product sampling (vertex_view)
+      if (config_.phase_aware && snap.is_leaf(node))
+        inscatter_.fill(seg.phase, snap.view(node).shape(), phase, -d);
     }
     // the continuations: s from the policy, then n and the stratified forced points
     // (an s ≤ 0 or NaN would drop the residual, a bias: such a policy falls back to s = W)
