@@ -427,39 +427,29 @@ TEST_CASE("a vertex view's pdf(w) is the density its sample() draws with (chi2)"
 
 // A view holds a pointer to its phase function: binding a temporary one is refused at compile
 // time (it would dangle), for the in-scatter and the ray estimators' views and vertex_view.
-template <typename E, typename = void>
-struct views_temporary_phase : std::false_type {};
-template <typename E>
-struct views_temporary_phase<E, std::void_t<decltype(std::declval<const E&>().view(
-                                    glm::vec3(0.0f), glm::vec3(0, 0, 1), isotropic_phase{}))>>
-    : std::true_type {};
-template <typename E, typename = void>
-struct views_named_phase : std::false_type {};
-template <typename E>
-struct views_named_phase<
-    E, std::void_t<decltype(std::declval<const E&>().view(glm::vec3(0.0f), glm::vec3(0, 0, 1),
-                                                          std::declval<const isotropic_phase&>()))>>
-    : std::true_type {};
-template <typename E, typename = void>
-struct ray_views_temporary_phase : std::false_type {};
-template <typename E>
-struct ray_views_temporary_phase<
-    E, std::void_t<decltype(std::declval<const E&>().view(
-           std::declval<const typename E::segment&>(), 0u, isotropic_phase{}))>> : std::true_type {
+// Whether E's view can be given a phase argument of type P (P: a prvalue; const P&: a named
+// phase), at a point (inscatter_estimator) or at a ray segment's continuation (ray_estimator).
+template <typename E, typename P, typename = void>
+struct views_with : std::false_type {};
+template <typename E, typename P>
+struct views_with<E, P,
+                  std::void_t<decltype(std::declval<const E&>().view(
+                      glm::vec3(0.0f), glm::vec3(0, 0, 1), std::declval<P>()))>> : std::true_type {
 };
-template <typename E, typename = void>
-struct ray_views_named_phase : std::false_type {};
-template <typename E>
-struct ray_views_named_phase<E, std::void_t<decltype(std::declval<const E&>().view(
-                                    std::declval<const typename E::segment&>(), 0u,
-                                    std::declval<const isotropic_phase&>()))>> : std::true_type {};
+template <typename E, typename P, typename = void>
+struct ray_views_with : std::false_type {};
+template <typename E, typename P>
+struct ray_views_with<E, P,
+                      std::void_t<decltype(std::declval<const E&>().view(
+                          std::declval<const typename E::segment&>(), 0u, std::declval<P>()))>>
+    : std::true_type {};
 
 TEST_CASE("a view of a temporary phase function does not compile", "[estimator]") {
   using V = vertex_view<is1_cv2, glm::vec3, isotropic_phase>;
-  STATIC_REQUIRE(views_named_phase<inscatter_estimator<is1_cv2>>::value);
-  STATIC_REQUIRE_FALSE(views_temporary_phase<inscatter_estimator<is1_cv2>>::value);
-  STATIC_REQUIRE(ray_views_named_phase<ray_estimator<is1_cv2>>::value);
-  STATIC_REQUIRE_FALSE(ray_views_temporary_phase<ray_estimator<is1_cv2>>::value);
+  STATIC_REQUIRE(views_with<inscatter_estimator<is1_cv2>, const isotropic_phase&>::value);
+  STATIC_REQUIRE_FALSE(views_with<inscatter_estimator<is1_cv2>, isotropic_phase>::value);
+  STATIC_REQUIRE(ray_views_with<ray_estimator<is1_cv2>, const isotropic_phase&>::value);
+  STATIC_REQUIRE_FALSE(ray_views_with<ray_estimator<is1_cv2>, isotropic_phase>::value);
   STATIC_REQUIRE(std::is_constructible_v<V, leaf_view<glm::vec3>, const isotropic_phase&,
                                          const glm::vec3&, float>);
   STATIC_REQUIRE_FALSE(

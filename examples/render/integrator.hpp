@@ -420,8 +420,9 @@ class integrator {
     glm::vec3 direct(0.0f);
     smc::inscatter_sample<glm::vec3> s;
     const bool cached = Strategy::uses_cache && cache_at(bounce);
-    if (cached) s = cached_vertex(x, -r.d, rng, direct);
-    if (!cached) {  // plain MC: not recorded (begin_phase)
+    if (cached) {
+      s = cached_vertex(x, -r.d, rng, direct);
+    } else {  // plain MC: not recorded (begin_phase)
       s = inscatter_.begin_phase(x, -r.d, phase_, next3(rng));
       direct = light_events(
           x, -r.d, phase_, [&](const glm::vec3& w) { return phase_.pdf(-r.d, w); }, rng);

@@ -139,10 +139,11 @@ class inscatter_estimator
   // The cell centres of the phase-aware control variate and product (empty unless
   // phase_aware()).
   const cell_centre_table& centres() const { return centres_; }
-  // Fills t for shape and ω_o (left empty if the shape is not tabulated or too large).
+  // Fills t for shape and ω_o (made empty if the shape is not tabulated or too large).
   template <typename Phase>
   void fill(phase_table& t, grid_shape shape, const Phase& phase, const glm::vec3& wo) const {
     const glm::vec3* c = centres_.find(shape);
+    t.shape = {0, 0};
     if (!c || shape.cells() > phase_table::capacity) return;
     for (std::uint32_t k = 0; k < shape.cells(); ++k) t.value[k] = phase.eval(wo, c[k]);
     t.shape = shape;
@@ -178,13 +179,12 @@ class inscatter_estimator
                         const Phase&&) const = delete;  // dangles
   // The same, phase-aware: fills `table` with Φ(ω_o, ·) at the leaf's cell centres, which
   // is1 then samples the product q_k·Φ_k with (vertex_view) and begin(x, v, u, &table) reads
-  // G from. Not phase-aware (or a shape not tabulated): the view above, `table` left empty.
+  // G from. Not phase-aware (or a shape not tabulated): the view above, `table` made empty.
   // The table must outlive the view.
   template <typename Phase>
   view_type<Phase> view(const glm::vec3& x, const glm::vec3& wo, const Phase& phase,
                         phase_table& table) const {
     const leaf_view<Spectrum> l = cache_->view(x);
-    table.shape = {0, 0};
     fill(table, l.shape(), phase, safe_normalize(wo));
     return view_type<Phase>(l, phase, wo, eps_, &table);
   }
@@ -198,8 +198,8 @@ class inscatter_estimator
                const glm::vec3& u) const {
     if constexpr (!Strategy::uses_cache) {
       return begin_phase(x, wo, phase, u);
-    } else if (Strategy::importance_sampling && phase_aware()) {
-      phase_table table;  // the product's Φ_k, and G's
+    } else if (phase_aware()) {
+      phase_table table;  // G's Φ_k (is1: and the product's)
       return begin(x, view(x, wo, phase, table), u, &table);
     } else {
       return begin(x, view(x, wo, phase), u);

@@ -61,8 +61,9 @@ class surface_view {
   using sample_result = typename vertex_view<Strategy, Spectrum, surface_lobe>::sample_result;
   static constexpr cv_order order = Strategy::control_variate;
   // ε is at least this: the lobe alone covers the above-horizon slivers of cells centred below
-  // it (f > 0 there, where p_product is 0), so ε = 0 would lose their light (a bias)
-  static constexpr float min_defensive = 1e-3f;
+  // it (f > 0 there, where p_product is 0), so ε = 0 would lose their light (a bias) — the
+  // in-scatter product's reason too (vertex_view.hpp)
+  static constexpr float min_defensive = min_product_defensive;
 
   surface_view(leaf_view<Spectrum> leaf, const surface_lobe& lobe, const glm::vec3& wo,
                float defensive, const glm::vec3* centres)

@@ -35,8 +35,8 @@ inline float clamp_defensive(float e) { return e > 0.0f ? (e < 1.0f ? e : 1.0f) 
 // The defensive mixture weight ε of is1 when none is given: bounds every importance weight
 // Φ/p by 1/ε (method.md, "Estimators": measured better at equal time than 0 on the test-bed).
 inline constexpr float default_defensive = 0.1f;
-// The least ε of a product view (vertex_view with a phase_table): the phase function alone
-// covers the parts of cells whose centre has Φ = 0.
+// The least ε of a product sampler (vertex_view with a phase_table; surface_view): the
+// phase function or lobe alone covers the parts of cells whose centre has a zero factor.
 inline constexpr float min_product_defensive = 1e-3f;
 
 template <typename Strategy, typename Spectrum, typename Phase>
