@@ -14,4 +14,6 @@ if(SMC_BUILD_EXAMPLES)  # the Figure 3 study runs the reference integrator
   target_compile_definitions(smc-figure3 PRIVATE SMC_REFERENCE_DIR="${PROJECT_SOURCE_DIR}/docs/data/ref")
   add_executable(smc-equal-time equal_time.cpp)
   target_link_libraries(smc-equal-time PRIVATE smc_render_core CLI11::CLI11 smc_warnings)
+  add_executable(smc-halfspace-reference halfspace_reference.cpp)
+  target_link_libraries(smc-halfspace-reference PRIVATE smc_render_core CLI11::CLI11 smc_warnings)
 endif()

@@ -15,6 +15,7 @@
 // A configuration is "name: key=value ...", keys: strategy, estimator, knots, deep-knots,
 // level, step, defensive, threshold, max-depth, dir-depth, splitting (roulette|efficiency),
 // split (roulette: expected continuations per unit of W at the camera segment), s-max,
+// window-low, window-high (roulette: the weight window, in units of 1/split),
 // learning (staged|immediate), stage-spp, nee (0|1), surface-defensive, phase-aware
 // (0|1|auto: on iff g ≠ 0), deep (auto|ray-cv|free-flight: the estimator below the camera
 // segment), max-bounces, cache-bounces (0: auto).
@@ -81,6 +82,8 @@ configuration parse(const std::string& text, const render::render_options& base)
     } else if (k == "s-max") {
       o.integrator.s_max = std::stof(v);
       if (!(o.integrator.s_max > 0.0f)) throw std::invalid_argument("s-max must be > 0");
+    } else if (k == "window-low" || k == "window-high") {
+      (k == "window-low" ? o.integrator.window_low : o.integrator.window_high) = std::stof(v);
     } else if (k == "threshold")
       o.cache.threshold = std::stod(v);
     else if (k == "max-depth")
@@ -158,7 +161,7 @@ int main(int argc, char** argv) {
 
   try {
     render::world scene = render::load_scene(scene_name);
-    if (scene_name == "testbed" || albedo_opt->count() > 0) scene.albedo = albedo;
+    if (scene_name == "testbed" || albedo_opt->count() > 0) render::set_albedo(scene, albedo);
     if (anisotropy_opt->count() > 0) scene.anisotropy = anisotropy;
     const render::reference ref = render::load_reference(reference);
     render::render_options base;

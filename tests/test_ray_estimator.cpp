@@ -12,7 +12,9 @@
 
 #include <glm/geometric.hpp>
 
+#include <algorithm>
 #include <cmath>
+#include <limits>
 #include <vector>
 
 using namespace smc;
@@ -179,12 +181,37 @@ TEST_CASE("roulette and splitting keep ray estimates unbiased", "[ray_estimator]
     CHECK_UNBIASED((run<is1_cv2>(homogeneous(), box, ray_cv_config{}, fixed_splitting{s}, 30000,
                                  seed++, field_kind::lobe)));
   }
+  // the weight window: roulette below it, splitting above it, s = k·W inside
+  for (float beta : {0.05f, 1.0f, 6.0f}) {
+    INFO("weight window, throughput " << beta);
+    const weight_window w{beta, 1.5f, 0.5f, 2.0f};
+    CHECK_UNBIASED(
+        (run<is1_cv2>(pieces(), box, ray_cv_config{}, w, 30000, seed++, field_kind::lobe)));
+  }
   // the efficiency policy: s from the learned moments (young leaves: s = W)
   efficiency_splitting e;
   e.pixel_variance = 0.05f;
   e.min_count = 8;
   CHECK_UNBIASED(
       (run<is1_cv2>(pieces(), box, ray_cv_config{}, e, 40000, seed++, field_kind::lobe)));
+}
+
+TEST_CASE("the weight window: each continuation leaves within the window", "[ray_estimator]") {
+  // s = k·W·f(β): a continuation's throughput β·W/s is β/k inside, high/k above, low/k below
+  struct segment {
+    float weight;
+  };
+  const segment seg{0.8f};
+  for (float beta : {0.01f, 0.3f, 0.5f, 1.0f, 2.0f, 7.0f, 1e6f}) {
+    const weight_window w{beta, 2.0f, 0.5f, 2.0f};
+    const float leaves = beta * seg.weight / w(seg);
+    INFO("throughput " << beta << ": leaves at " << leaves);
+    CHECK(std::abs(leaves - std::clamp(beta, 0.5f, 2.0f) / 2.0f) <= 1e-6f * leaves);
+  }
+  // the defaults are no window: s = k·W (residual_splitting), also for a NaN throughput
+  CHECK(weight_window{123.0f, 3.0f}(seg) == residual_splitting{3.0f}(seg));
+  CHECK(weight_window{std::numeric_limits<float>::quiet_NaN(), 3.0f, 0.5f, 2.0f}(seg) ==
+        residual_splitting{3.0f}(seg));
 }
 
 TEST_CASE("a broken control variate integral is detected (the test can fail)", "[ray_estimator]") {

@@ -13,6 +13,7 @@
 #include <catch2/catch.hpp>
 
 #include <cmath>
+#include <limits>
 #include <vector>
 
 using namespace render;
@@ -64,10 +65,11 @@ glm::vec3 free_flight_wavefront(const world& scene,
 }
 
 // The ray control variate, wavefront, with roulette (s ≤ 1, so a path is a chain): the recipe
-// "Ray segments" of docs/embedding.md.
+// "Ray segments" of docs/embedding.md, the weight window's roulette half (below `low`) on the
+// path's throughput.
 template <typename Recorder>
-glm::vec3 ray_cv_wavefront(const world& scene, const smc::ray_estimator<smc::is1_cv2>& est, ray r,
-                           smc::pcg32& rng, Recorder& rec,
+glm::vec3 ray_cv_wavefront(const world& scene, const smc::ray_estimator<smc::is1_cv2>& est,
+                           float low, ray r, smc::pcg32& rng, Recorder& rec,
                            std::vector<smc::ray_continuation<glm::vec3>>& path,
                            std::vector<glm::vec3>& bases, glm::vec3* walked) {
   const smc::isotropic_phase phase;
@@ -82,8 +84,8 @@ glm::vec3 ray_cv_wavefront(const world& scene, const smc::ray_estimator<smc::is1
       break;
     }
     const glm::vec2 u{rng.next_float(), rng.next_float()};
-    const auto seg =
-        est.begin(r.o, r.d, t0, t1, scene.sigma_t, scene.albedo, smc::residual_roulette{}, u);
+    const smc::weight_window roulette{beta.x, 1.0f, low};  // no splitting: s ≤ W
+    const auto seg = est.begin(r.o, r.d, t0, t1, scene.sigma_t, scene.albedo, roulette, u);
     bases.push_back(seg.base(scene.background(r.d)));
     value += beta * bases.back();
     if (seg.continuations == 0) break;
@@ -135,6 +137,7 @@ TEST_CASE("ray-cv: the wavefront recipe records exactly what the recursion does"
   integrator_settings set;
   set.kind = estimator_kind::ray_cv;
   set.camera_split = 1.0f;  // roulette everywhere: every path is a chain
+  set.window_high = std::numeric_limits<float>::infinity();
   const integrator<smc::is1_cv2> recursive(scene, a, set);
   const smc::ray_estimator<smc::is1_cv2> est(b, integrator<smc::is1_cv2>::ray_config(set));
   smc::immediate_recorder<> ra(a), rb(b);
@@ -147,7 +150,8 @@ TEST_CASE("ray-cv: the wavefront recipe records exactly what the recursion does"
     const ray r = cam.generate(i % 16, (i / 16) % 16, 0.5f, 0.5f);
     const glm::vec3 v1 = recursive.radiance(r, g1, ra, st);
     glm::vec3 walked;
-    const glm::vec3 v2 = ray_cv_wavefront(scene, est, r, g2, rb, path, bases, &walked);
+    const glm::vec3 v2 =
+        ray_cv_wavefront(scene, est, set.window_low, r, g2, rb, path, bases, &walked);
     smc_test::keep_worst(worst, double(glm::length(v1 - v2) / (1e-3f + glm::length(v1))));
     smc_test::keep_worst(worst_walk, double(glm::length(v1 - walked)));
   }

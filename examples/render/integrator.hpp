@@ -9,9 +9,10 @@
 //              voxel medium by default on the path's first only, free flight below it):
 //              T·L_end + W·∫G' + (W/s)·Σ_j (L̂_i(x_j) - G'(x_j)), W = α(1 - T), the forced
 //              points stratified along the segment, s continuations in expectation chosen by
-//              the splitting policy (smc/splitting.hpp): roulette (s = W, the default),
-//              efficiency (EARS-style, from the leaves' residual moments and the pixel's
-//              variance and cost, which the renderer passes as a pixel_guide).
+//              the splitting policy (smc/splitting.hpp): roulette (s = W within the
+//              weight window on the path's throughput, the default), efficiency (EARS-style, from
+//              the leaves' residual moments and the pixel's variance and cost, which the renderer
+//              passes as a pixel_guide).
 // Surfaces (scene.hpp, geometry.hpp; method.md "Surfaces"): a segment ends at the closest
 // surface or escapes to the background. An emitter's front adds its emission (implicit light
 // sampling, as the paper's Figure 4). A diffuse surface continues with Russian roulette
@@ -31,9 +32,12 @@
 // g (isotropic at 0); settings.phase_aware (by default: when g ≠ 0) switches the in-scatter
 // and ray control variates to their phase-weighted forms, and is1 to the product q_k·Φ_k. Thin
 // panes (scene.hpp) are crossed by rays and shadow rays, multiplying what they carry. bdpt:
-// bidirectional path tracing (bdpt.hpp), no cache (strategy mc), for comparisons. Paths are cut
-// after max_bounces scattering events (1000 by default: never reached in the scenes, documented as
-// the only approximation).
+// bidirectional path tracing (bdpt.hpp), no cache (strategy mc), for comparisons.
+// Long paths (method.md, "Deep media: bounded weights"): below the camera segment a ray-cv
+// segment's continuations follow a weight window on the path's throughput (roulette below it,
+// splitting above); free flight loops over its plain vertices and the recursion stops at
+// kMaxRecursion scattering events, below which the path goes on as plain free flight. No path
+// is cut unless max_bounces is set.
 #pragma once
 
 #include "bdpt.hpp"
@@ -115,6 +119,9 @@ struct integrator_settings {
   // camera split across scenes": the best of 2, 3 and 5 measured on each of the four scenes)
   float camera_split = 0.0f;
   float s_min = 0.05f, s_max = 4.0f;  // efficiency: the clamp of s
+  // roulette: the weight window on a segment's throughput β (smc::weight_window), in units of
+  // 1/camera_split (the weight a camera-segment continuation starts with); 0 and ∞: no window
+  float window_low = 0.5f, window_high = 5.0f;
   // surfaces: ε of the mixture (1 - ε)·p_cache + ε·p_cosine (bounds the weight by ρ/ε)
   float surface_defensive = 0.3f;
   bool nee = false;  // next-event estimation of the emitters, MIS (balance) with the tracing
@@ -134,7 +141,9 @@ struct integrator_settings {
   // cache on the camera segment only, its forced points and a surface it ends at: method.md,
   // "Heterogeneous media"), else no limit. Strategies without a cache ignore it
   int cache_bounces = 0;
-  int max_bounces = 1000;
+  // cut paths after this many scattering events (a biased study: 1 is single scattering);
+  // by default none (the recursion is bounded by kMaxRecursion instead, unbiased)
+  int max_bounces = std::numeric_limits<int>::max();
 };
 
 // What the efficiency policy needs to know about the pixel a path belongs to (renderer.hpp
@@ -204,11 +213,19 @@ class integrator {
 
   // The camera split of camera_split = 0.
   static float auto_camera_split(const world& scene) { return scene.has_surfaces() ? 2.0f : 5.0f; }
-  // The deep estimator when unset.
+  // The deep estimator when unset: free flight in a voxel medium and in an optically deep
+  // homogeneous one (the box's shortest side more than kDeepMedium mean free paths: method.md,
+  // "Deep media: bounded weights"), ray-cv otherwise.
   static estimator_kind auto_deep(const world& scene, splitting_kind splitting) {
-    return scene.density && splitting == splitting_kind::roulette ? estimator_kind::free_flight
-                                                                  : estimator_kind::ray_cv;
+    const glm::vec3 size = scene.box.upper - scene.box.lower;
+    const float shortest = std::min(size.x, std::min(size.y, size.z)) * scene.sigma_t;
+    const bool deep = scene.density || shortest > kDeepMedium;
+    return deep && splitting == splitting_kind::roulette ? estimator_kind::free_flight
+                                                         : estimator_kind::ray_cv;
   }
+  // The optical size (mean free paths across the box's shortest side) from which a homogeneous
+  // medium is deep: the test-bed is 6, two-lights and the window 1.2, the half-space >= 56.
+  static constexpr float kDeepMedium = 20.0f;
 
   // The cache bounces when unset (settings.deep resolved).
   static int auto_cache_bounces(const integrator_settings& s) {
@@ -342,6 +359,62 @@ class integrator {
     return p_light > 0.0f ? trace_pdf / (trace_pdf + p_light) : 1.0f;
   }
 
+  // The diffuse vertex where r meets its surface: the point, the emission r sees there, the
+  // side's normal, and the continuation's probability q = continue_scale·ρ_max.
+  struct surface_point {
+    const material* m;
+    glm::vec3 emitted{0.0f}, n, x;
+    float q = 0.0f;
+    bool scatters = false;  // reflects, within max_bounces
+  };
+  surface_point at_surface(const ray& r, const extent& e, float continue_scale, float trace_pdf,
+                           int bounce) const {
+    const surface_hit& h = e.surface;
+    surface_point p;
+    p.m = &scene_.surfaces->material_of(h.material);
+    const float cos_o = -glm::dot(h.normal, r.d);
+    if (p.m->emits() && cos_o > 0.0f) p.emitted = p.m->emission * emission_weight(r, h, trace_pdf);
+    p.scatters = p.m->reflects() && bounce < settings_.max_bounces;
+    p.n = cos_o > 0.0f ? h.normal : -h.normal;
+    p.x = h.position + kSurfaceOffset * p.n;
+    p.q = std::min(1.0f, continue_scale * max_component(p.m->reflectance));
+    return p;
+  }
+  // Whether a surface vertex reads the cache: inside the medium's box, up to cache_bounces.
+  bool cached_surface(const surface_point& p, int bounce) const {
+    return Strategy::uses_cache && p.scatters && cache_at(bounce) && scene_.box.contains(p.x);
+  }
+  // A plain vertex's part of the radiance, affine in the radiance L_next of its continuation:
+  // L + weight·L_next, the continuation traced along `next` (density pdf) if `traced`.
+  struct plain_step {
+    glm::vec3 L{0.0f}, weight{0.0f};
+    ray next;
+    float pdf = 0.0f;
+    bool traced = false;
+  };
+  // A plain (uncached) surface vertex: its emission, light samples and, with probability q, a
+  // cosine-sampled continuation weighted ρ/q.
+  plain_step plain_surface(const ray& r, const surface_point& p, smc::pcg32& rng,
+                           path_stats& st) const {
+    plain_step b;
+    b.L = p.emitted;
+    if (!p.scatters) return b;
+    const smc::cosine_lobe lobe{p.n};
+    const glm::vec3& rho = p.m->reflectance;
+    b.L += rho *
+           light_events(
+               p.x, -r.d, lobe, [&](const glm::vec3& w) { return p.q * lobe.pdf(-r.d, w); }, rng);
+    if (!(rng.next_float() < p.q)) return b;
+    const glm::vec3 u = next3(rng);
+    const smc::phase_sample ps = lobe.sample(-r.d, {u.y, u.z});
+    ++st.vertices;
+    b.weight = rho * (1.0f / p.q);
+    b.next = ray{p.x, ps.direction};
+    b.pdf = p.q * ps.pdf;
+    b.traced = true;
+    return b;
+  }
+
   // The radiance a ray brings from where it leaves the medium, through the panes after it: the
   // background, or the surface it hits (emission, and a diffuse bounce traced with probability
   // continue_scale·ρ_max).
@@ -350,96 +423,98 @@ class integrator {
                           smc::pcg32& rng, Rec& rec, path_stats& st, int bounce,
                           Trace&& trace) const {
     if (!e.hit) return e.back * scene_.background(r.d);
-    return e.back * surface_radiance(r, e, continue_scale, trace_pdf, rng, rec, st, bounce, trace);
+    const surface_point p = at_surface(r, e, continue_scale, trace_pdf, bounce);
+    if (cached_surface(p, bounce))
+      return e.back * cached_surface_radiance(r, p, rng, rec, st, trace);
+    const plain_step b = plain_surface(r, p, rng, st);
+    return e.back * (b.traced ? b.L + b.weight * trace(b.next, b.pdf) : b.L);
   }
+  // A cached surface vertex (surface_estimator): G always, the residual (f - g)/p with
+  // probability q (residual roulette); the record goes to the same cache.
   template <typename Rec, typename Trace>
-  glm::vec3 surface_radiance(const ray& r, const extent& e, float continue_scale, float trace_pdf,
-                             smc::pcg32& rng, Rec& rec, path_stats& st, int bounce,
-                             Trace&& trace) const {
-    const surface_hit& h = e.surface;
-    const material& m = scene_.surfaces->material_of(h.material);
-    const float cos_o = -glm::dot(h.normal, r.d);
-    glm::vec3 L(0.0f);
-    if (m.emits() && cos_o > 0.0f) L = m.emission * emission_weight(r, h, trace_pdf);
-    if (!m.reflects() || bounce >= settings_.max_bounces) return L;
-    const glm::vec3 n = cos_o > 0.0f ? h.normal : -h.normal;
-    const glm::vec3 x = h.position + kSurfaceOffset * n;
-    const smc::cosine_lobe lobe{n};
-    const float q = std::min(1.0f, continue_scale * max_component(m.reflectance));
-    // the cache covers the medium's box, up to cache_bounces
-    const bool inside = cache_at(bounce) && scene_.box.contains(x);
-    if constexpr (Strategy::uses_cache) {
-      if (inside) {
-        const smc::surface_lobe slobe{n};
-        const auto v = surface_.view(x, -r.d, slobe);
-        L += m.reflectance *
-             light_events(
-                 x, -r.d, slobe, [&](const glm::vec3& w) { return q * v.pdf(w); }, rng);
-        // G always, the residual (f - g)/p with probability q (residual roulette)
-        const glm::vec3 G = surface_.integral(v);
-        if (!(rng.next_float() < q)) return L + m.reflectance * G;
-        const auto s = surface_.begin(x, v, G, next3(rng));
-        note(st, s);
-        glm::vec3 Li(0.0f);
-        if (s.traced()) {
-          Li = trace(ray{x, s.direction()}, q * s.pdf);
-          surface_.record(s, Li, rec);
-        }
-        return L + m.reflectance * (G + (surface_.value(s, Li) - G) * (1.0f / q));
-      }
+  glm::vec3 cached_surface_radiance(const ray& r, const surface_point& p, smc::pcg32& rng, Rec& rec,
+                                    path_stats& st, Trace&& trace) const {
+    const smc::surface_lobe slobe{p.n};
+    const auto v = surface_.view(p.x, -r.d, slobe);
+    const glm::vec3& rho = p.m->reflectance;
+    const float q = p.q;
+    const glm::vec3 L =
+        p.emitted +
+        rho * light_events(
+                  p.x, -r.d, slobe, [&](const glm::vec3& w) { return q * v.pdf(w); }, rng);
+    const glm::vec3 G = surface_.integral(v);
+    if (!(rng.next_float() < q)) return L + rho * G;
+    const auto s = surface_.begin(p.x, v, G, next3(rng));
+    note(st, s);
+    glm::vec3 Li(0.0f);
+    if (s.traced()) {
+      Li = trace(ray{p.x, s.direction()}, q * s.pdf);
+      surface_.record(s, Li, rec);
     }
-    L += m.reflectance *
-         light_events(
-             x, -r.d, lobe, [&](const glm::vec3& w) { return q * lobe.pdf(-r.d, w); }, rng);
-    if (!(rng.next_float() < q)) return L;
-    const glm::vec3 u = next3(rng);
-    const smc::phase_sample ps = lobe.sample(-r.d, {u.y, u.z});
-    ++st.vertices;
-    return L + m.reflectance * (trace(ray{x, ps.direction}, q * ps.pdf) * (1.0f / q));
+    return L + rho * (G + (surface_.value(s, Li) - G) * (1.0f / q));
   }
 
   // A: analog free flight; α·(G + (f - g)/p) at each collision, from roulette_depth
   // collisions on α·G + (f - g)/p with probability α (Russian roulette on the residual).
+  // A loop: plain vertices (no cache) add β·(their offset) and multiply the throughput β by
+  // their weight; a cached vertex recurses (its record needs the radiance it traced), so the
+  // stack holds the cached vertices only (at most kMaxRecursion: cache_at()).
   template <typename Rec>
-  glm::vec3 free_flight(const ray& r, smc::pcg32& rng, Rec& rec, path_stats& st, int bounce,
+  glm::vec3 free_flight(ray r, smc::pcg32& rng, Rec& rec, path_stats& st, int bounce,
                         float trace_pdf) const {
-    const extent e = trace_extent(r);
-    return e.front * free_flight(r, e, rng, rec, st, bounce, trace_pdf);
-  }
-  template <typename Rec>
-  glm::vec3 free_flight(const ray& r, const extent& e, smc::pcg32& rng, Rec& rec, path_stats& st,
-                        int bounce, float trace_pdf) const {
+    glm::vec3 sum(0.0f), beta(1.0f);
     auto next = [&](const ray& child, float pdf) {
       return free_flight(child, rng, rec, st, bounce + 1, pdf);
     };
-    if (!e.medium) return exit_radiance(r, e, 1.0f, trace_pdf, rng, rec, st, bounce, next);
-    const float t = collision(r, e, rng);
-    if (!(t < e.t1)) return exit_radiance(r, e, 1.0f, trace_pdf, rng, rec, st, bounce, next);
-    if (bounce >= settings_.max_bounces) return glm::vec3(0.0f);
-    const glm::vec3 x = r.o + t * r.d;
-    glm::vec3 direct(0.0f);
-    smc::inscatter_sample<glm::vec3> s;
-    const bool cached = Strategy::uses_cache && cache_at(bounce);
-    if (cached) {
-      s = cached_vertex(x, -r.d, rng, direct);
-    } else {  // plain MC: not recorded (begin_phase)
-      s = inscatter_.begin_phase(x, -r.d, phase_, next3(rng));
-      direct = light_events(
+    for (;; ++bounce) {
+      const extent e = trace_extent(r);
+      beta *= e.front;
+      const float t = e.medium ? collision(r, e, rng) : e.t1;
+      if (!e.medium || !(t < e.t1)) {  // leaves the medium: the background or a surface
+        if (!e.hit) return sum + beta * e.back * scene_.background(r.d);
+        beta *= e.back;
+        const surface_point p = at_surface(r, e, 1.0f, trace_pdf, bounce);
+        if (cached_surface(p, bounce))
+          return sum + beta * cached_surface_radiance(r, p, rng, rec, st, next);
+        const plain_step b = plain_surface(r, p, rng, st);
+        sum += beta * b.L;
+        if (!b.traced) return sum;
+        beta *= b.weight;
+        r = b.next;
+        trace_pdf = b.pdf;
+        continue;
+      }
+      if (bounce >= settings_.max_bounces) return sum;
+      const glm::vec3 x = r.o + t * r.d;
+      const float a = scene_.albedo;
+      const bool roulette = bounce >= settings_.roulette_depth && a < 1.0f;
+      if (Strategy::uses_cache && cache_at(bounce)) {
+        glm::vec3 direct(0.0f);
+        const smc::inscatter_sample<glm::vec3> s = cached_vertex(x, -r.d, rng, direct);
+        note(st, s);
+        if (roulette && !(rng.next_float() < a)) return sum + beta * (a * (s.G + direct));
+        const glm::vec3 L = next({x, s.direction()}, s.pdf);
+        inscatter_.record(s, L, rec);
+        const glm::vec3 v = inscatter_.value(s, L);
+        return sum + beta * (roulette ? a * (s.G + direct) + (v - s.G) : a * (v + direct));
+      }
+      // plain MC: not recorded (begin_phase); its value a·(direct + (Φ/p)·L)
+      const auto s = inscatter_.begin_phase(x, -r.d, phase_, next3(rng));
+      const glm::vec3 direct = light_events(
           x, -r.d, phase_, [&](const glm::vec3& w) { return phase_.pdf(-r.d, w); }, rng);
+      note(st, s);
+      sum += beta * (a * direct);
+      if (roulette && !(rng.next_float() < a)) return sum;
+      beta *= (roulette ? 1.0f : a) * s.weight();
+      r = {x, s.direction()};
+      trace_pdf = s.pdf;
     }
-    note(st, s);
-    const float a = scene_.albedo;
-    const bool roulette = bounce >= settings_.roulette_depth && a < 1.0f;
-    if (roulette && !(rng.next_float() < a)) return a * (s.G + direct);
-    const glm::vec3 L = free_flight({x, s.direction()}, rng, rec, st, bounce + 1, s.pdf);
-    inscatter_.record(s, L, rec);
-    const glm::vec3 v = inscatter_.value(s, L);
-    return roulette ? a * (s.G + direct) + (v - s.G) : a * (v + direct);
   }
 
   // B: stochastic ray marching, one step estimate per step, recursively along the ray.
   template <typename Rec>
   glm::vec3 march_ray(const ray& r, smc::pcg32& rng, Rec& rec, path_stats& st, int bounce) const {
+    if (bounce >= kMaxRecursion) return free_flight(r, rng, rec, st, bounce, 0.0f);
     const extent e = trace_extent(r);
     if (!e.medium) return e.front * march_exit(r, e, rng, rec, st, bounce);
     return e.front * march(r, e, e.t0, rng, rec, st, bounce);
@@ -542,7 +617,9 @@ class integrator {
     // roulette on the residual (s = W) below the camera segment, s = camera_split·W on it
     const auto seg =
         efficient ? begin(efficiency(beta, guide, bounce))
-                  : begin(smc::residual_splitting{bounce == 0 ? settings_.camera_split : 1.0f});
+                  : begin(smc::weight_window{beta, bounce == 0 ? settings_.camera_split : 1.0f,
+                                             settings_.window_low / settings_.camera_split,
+                                             settings_.window_high / settings_.camera_split});
     // the radiance behind the segment, weighted T in the base: a surface bounce there is
     // traced with probability T·ρ_max (the T·L_end term stays unbiased, analog in T)
     const float T = seg.transmittance;
@@ -577,13 +654,16 @@ class integrator {
 
   // Whether a free-flight or surface vertex after `bounce` scattering events reads and records
   // the cache (settings.cache_bounces, resolved in the constructor).
-  bool cache_at(int bounce) const { return bounce < settings_.cache_bounces; }
+  // Never deeper than kMaxRecursion: below it a path goes on as plain free flight, a loop.
+  bool cache_at(int bounce) const {
+    return bounce < settings_.cache_bounces && bounce < kMaxRecursion;
+  }
 
   // A ray below the path's first one, by settings.deep (resolved in the constructor).
   template <typename Rec>
   glm::vec3 below(const ray& r, smc::pcg32& rng, Rec& rec, path_stats& st, int bounce, float beta,
                   const pixel_guide& guide, float trace_pdf) const {
-    if (*settings_.deep == estimator_kind::free_flight)
+    if (*settings_.deep == estimator_kind::free_flight || bounce >= kMaxRecursion)
       return free_flight(r, rng, rec, st, bounce, trace_pdf);
     return ray_cv(r, rng, rec, st, bounce, beta, guide, trace_pdf);
   }
@@ -603,6 +683,9 @@ class integrator {
 
   // Ray-marching steps kept per stack frame (march()).
   static constexpr int kMarchBatch = 32;
+  // Scattering events a path's recursion holds (cached vertices, ray-cv segments, ray-march
+  // rays); deeper, plain free flight, which loops (method.md, "Deep media: bounded weights").
+  static constexpr int kMaxRecursion = 256;
 
   const world& scene_;
   const cache_type& cache_;

@@ -81,14 +81,23 @@ int main(int argc, char** argv) {
                  "roulette: s = this x W on the camera segment (splitting above 1/W; default "
                  "0: 5 in a medium alone, 2 with surfaces)")
       ->check(CLI::Range(0.0f, 8.0f));
+  app.add_option("--window-low", settings.window_low,
+                 "roulette: below this throughput (x 1/camera split) a segment's continuations "
+                 "are rouletted up to it (0: never)")
+      ->check(CLI::Range(0.0f, 1e30f));
+  app.add_option("--window-high", settings.window_high,
+                 "roulette: above this throughput (x 1/camera split) a segment's continuations "
+                 "are split down to it (inf: never)")
+      ->check(CLI::Range(1e-6f, std::numeric_limits<float>::infinity()));
   app.add_option("--cache-bounces", settings.cache_bounces,
                  "free flight: read and record the cache at vertices of fewer scattering events "
                  "before them, plain MC deeper (default 0, auto: 1 under a ray-cv camera segment "
                  "with free flight below, else no limit)")
       ->check(CLI::Range(0, 1000000));
   app.add_option("--max-bounces", settings.max_bounces,
-                 "cut paths after this many scattering events (1: single scattering)")
-      ->check(CLI::Range(0, 1000000));
+                 "cut paths after this many scattering events (1: single scattering; default: "
+                 "no cut)")
+      ->check(CLI::NonNegativeNumber);
   app.add_option("--s-max", settings.s_max, "efficiency: the largest s")
       ->check(CLI::Range(1e-3f, 8.0f));
   app.add_option("--defensive", settings.defensive, "is1 mixture weight of phase sampling")
@@ -143,7 +152,7 @@ int main(int argc, char** argv) {
 
   try {
     render::world scene = render::load_scene(scene_name);
-    if (albedo_opt->count() > 0) scene.albedo = albedo;
+    if (albedo_opt->count() > 0) render::set_albedo(scene, albedo);
     if (anisotropy_opt->count() > 0) scene.anisotropy = anisotropy;
     render::render_options opt;
     opt.width = width;

@@ -80,6 +80,32 @@ struct world {
     return s;
   }
 
+  // `halfspace` (docs/scenes.md; the deep-media check): a semi-infinite homogeneous medium,
+  // σ_t = 1, below z = 0 under a constant sky of radiance 1, seen from 5 above the surface at
+  // exit cosine mu (1: straight down) with a 1° FOV. Isotropic, its exit radiance is
+  // Chandrasekhar's closed form (chandrasekhar.hpp). The box stands in for the half-space:
+  // fit_halfspace() sizes it for the albedo.
+  static world halfspace(float albedo, float mu = 1.0f) {
+    world s;
+    s.name = "halfspace";
+    s.sigma_t = 1.0f;
+    s.albedo = albedo;
+    s.top = s.bottom = glm::vec3(1.0f);
+    const float sin_t = std::sqrt(std::fmax(0.0f, 1.0f - mu * mu));
+    s.camera.eye = 5.0f * glm::vec3(0.0f, -sin_t, mu);
+    s.camera.fov_degrees = 1.0f;
+    s.fit_halfspace();
+    return s;
+  }
+  // The half-space's box for its albedo: 30 mean free paths plus 20 diffusion lengths
+  // 1/√(3(1 - α)) deep (at most 4000), twice as wide, so that light entering through the
+  // box's other faces reaches the view attenuated by e^{-20} or less.
+  void fit_halfspace() {
+    const float diffusion = 1.0f / std::sqrt(3.0f * std::fmax(1.0f - albedo, 1e-6f));
+    const float depth = std::fmin(30.0f + 20.0f * diffusion, 4000.0f) / sigma_t;
+    box = {glm::vec3(-depth, -depth, -depth), glm::vec3(depth, depth, 0.0f)};
+  }
+
   bool has_surfaces() const { return surfaces && !surfaces->empty(); }
   bool has_sun() const {
     return sun.radiance.x > 0.0f || sun.radiance.y > 0.0f || sun.radiance.z > 0.0f;

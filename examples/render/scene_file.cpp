@@ -169,10 +169,13 @@ void add_window(const reader& s, const smc::aabb& box, geometry& geo) {
 
 }  // namespace
 
-std::vector<std::string> scene_names() { return {"testbed", "two-lights", "cloud", "window"}; }
+std::vector<std::string> scene_names() {
+  return {"testbed", "two-lights", "cloud", "window", "halfspace"};
+}
 
 world load_scene(const std::string& name) {
   if (name == "testbed") return world{};
+  if (name == "halfspace") return world::halfspace(0.99f);
   if (name == "two-lights" || name == "cloud" || name == "window") {
     const char* dir = std::getenv("SMC_SCENE_DIR");
     return load_scene_file(std::string(dir && *dir ? dir : SMC_SCENE_DIR) + "/" + name + ".json");
@@ -183,6 +186,11 @@ world load_scene(const std::string& name) {
   for (const auto& n : scene_names()) known += " " + n;
   throw std::runtime_error("unknown scene '" + name + "' (built in:" + known +
                            "; or a scene file ending in .json)");
+}
+
+void set_albedo(world& scene, float albedo) {
+  scene.albedo = albedo;
+  if (scene.name == "halfspace") scene.fit_halfspace();
 }
 
 world load_scene_file(const std::string& path) {

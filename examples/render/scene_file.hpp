@@ -6,6 +6,8 @@
 //   cloud       the paper's Figure 5: a procedural voxel cloud lit by a sun (examples/scenes/);
 //   window      the paper's Figure 6: a dusty closed room lit through a window of coloured
 //               panes from an emitter outside (examples/scenes/);
+//   halfspace   a semi-infinite medium of albedo 0.99 under a unit sky (scene.hpp), built in
+//               code: the deep-media check against Chandrasekhar's closed form;
 //   a path      any scene file ending in .json.
 #pragma once
 
@@ -21,6 +23,8 @@ std::vector<std::string> scene_names();
 // A built-in scene, or the file at `name` if it ends in ".json". Throws std::runtime_error
 // (with the file, and the JSON path of a bad value) on any error.
 world load_scene(const std::string& name);
+// Sets the scene's albedo (the half-space's box follows it: world::fit_halfspace).
+void set_albedo(world& scene, float albedo);
 // A scene file; relative mesh paths are resolved against the file's directory.
 world load_scene_file(const std::string& path);
 // The same from JSON text (`directory` resolves mesh paths, `origin` names it in errors).

@@ -9,6 +9,12 @@
 //                          to what the cache knows; k > 1 splits (smc-render uses k = 5 on the
 //                          camera segment, whose stratified forced points then share one camera ray
 //                          and one control variate: docs/results.md, "Equal time").
+//   weight_window          s = k·W·f(β) for a segment of throughput β to the pixel: f = 1
+//                          inside [β_low, β_high], β/β_high above it (split: each continuation
+//                          leaves at β_high/k), β/β_low below it (roulette: survivors at β_low).
+//                          Booth's weight windows on the path: no product of importance weights
+//                          can grow or shrink without bound along a long path (method.md, "Deep
+//                          media: bounded weights"). β_low = 0, β_high = ∞ is residual_splitting.
 //   fixed_splitting        s fixed.
 //   efficiency_splitting   EARS-style (Rath et al. 2022): the s that minimises the pixel
 //                          estimator's variance × cost, from the residual second moment the
@@ -26,6 +32,7 @@
 
 #include <cmath>
 #include <cstdint>
+#include <limits>
 
 namespace smc {
 
@@ -38,6 +45,23 @@ struct residual_splitting {
 };
 // k = 1: roulette on the residual, s = W.
 using residual_roulette = residual_splitting;
+
+struct weight_window {
+  float throughput = 1.0f;  // β: the factor of this segment's estimate in the pixel
+  float k = 1.0f;           // s = k·W inside the window
+  float low = 0.0f, high = std::numeric_limits<float>::infinity();  // the window [β_low, β_high]
+
+  // f(β); 1 for a NaN β (the residual_splitting it reduces to)
+  float factor() const {
+    if (throughput > high) return throughput / high;
+    if (throughput < low) return throughput / low;
+    return 1.0f;
+  }
+  template <typename Segment>
+  float operator()(const Segment& seg) const {
+    return k * seg.weight * factor();
+  }
+};
 
 struct fixed_splitting {
   float s = 1.0f;
