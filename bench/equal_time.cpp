@@ -161,8 +161,11 @@ int main(int argc, char** argv) {
 
   try {
     render::world scene = render::load_scene(scene_name);
-    if (scene_name == "testbed" || albedo_opt->count() > 0) render::set_albedo(scene, albedo);
-    if (anisotropy_opt->count() > 0) scene.anisotropy = anisotropy;
+    render::override_medium(
+        scene,
+        scene_name == "testbed" || albedo_opt->count() > 0 ? std::optional<float>(albedo)
+                                                           : std::nullopt,
+        anisotropy_opt->count() > 0 ? std::optional<float>(anisotropy) : std::nullopt);
     const render::reference ref = render::load_reference(reference);
     render::render_options base;
     base.width = base.height = width;

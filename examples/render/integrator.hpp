@@ -417,7 +417,9 @@ class integrator {
 
   // The radiance a ray brings from where it leaves the medium, through the panes after it: the
   // background, or the surface it hits (emission, and a diffuse bounce traced with probability
-  // continue_scale·ρ_max).
+  // continue_scale·ρ_max). trace(child, pdf, weight) returns the radiance along child, which
+  // the bounce traced with density pdf and weights by `weight` (its largest channel: the
+  // factor of the child's throughput, for the weight window).
   template <typename Rec, typename Trace>
   glm::vec3 exit_radiance(const ray& r, const extent& e, float continue_scale, float trace_pdf,
                           smc::pcg32& rng, Rec& rec, path_stats& st, int bounce,
@@ -427,7 +429,8 @@ class integrator {
     if (cached_surface(p, bounce))
       return e.back * cached_surface_radiance(r, p, rng, rec, st, trace);
     const plain_step b = plain_surface(r, p, rng, st);
-    return e.back * (b.traced ? b.L + b.weight * trace(b.next, b.pdf) : b.L);
+    return e.back *
+           (b.traced ? b.L + b.weight * trace(b.next, b.pdf, max_component(b.weight)) : b.L);
   }
   // A cached surface vertex (surface_estimator): G always, the residual (f - g)/p with
   // probability q (residual roulette); the record goes to the same cache.
@@ -448,7 +451,7 @@ class integrator {
     note(st, s);
     glm::vec3 Li(0.0f);
     if (s.traced()) {
-      Li = trace(ray{p.x, s.direction()}, q * s.pdf);
+      Li = trace(ray{p.x, s.direction()}, q * s.pdf, max_component(rho) * s.weight() / q);
       surface_.record(s, Li, rec);
     }
     return L + rho * (G + (surface_.value(s, Li) - G) * (1.0f / q));
@@ -463,7 +466,7 @@ class integrator {
   glm::vec3 free_flight(ray r, smc::pcg32& rng, Rec& rec, path_stats& st, int bounce,
                         float trace_pdf) const {
     glm::vec3 sum(0.0f), beta(1.0f);
-    auto next = [&](const ray& child, float pdf) {
+    auto next = [&](const ray& child, float pdf, float) {
       return free_flight(child, rng, rec, st, bounce + 1, pdf);
     };
     for (;; ++bounce) {
@@ -493,7 +496,7 @@ class integrator {
         const smc::inscatter_sample<glm::vec3> s = cached_vertex(x, -r.d, rng, direct);
         note(st, s);
         if (roulette && !(rng.next_float() < a)) return sum + beta * (a * (s.G + direct));
-        const glm::vec3 L = next({x, s.direction()}, s.pdf);
+        const glm::vec3 L = next({x, s.direction()}, s.pdf, 1.0f);
         inscatter_.record(s, L, rec);
         const glm::vec3 v = inscatter_.value(s, L);
         return sum + beta * (roulette ? a * (s.G + direct) + (v - s.G) : a * (v + direct));
@@ -522,28 +525,28 @@ class integrator {
   template <typename Rec>
   glm::vec3 march_exit(const ray& r, const extent& e, smc::pcg32& rng, Rec& rec, path_stats& st,
                        int bounce) const {
-    return exit_radiance(r, e, 1.0f, 0.0f, rng, rec, st, bounce, [&](const ray& child, float) {
-      return march_ray(child, rng, rec, st, bounce + 1);
-    });
+    return exit_radiance(
+        r, e, 1.0f, 0.0f, rng, rec, st, bounce,
+        [&](const ray& child, float, float) { return march_ray(child, rng, rec, st, bounce + 1); });
   }
   template <typename Rec>
   glm::vec3 march(const ray& r, const extent& e, float t, smc::pcg32& rng, Rec& rec, path_stats& st,
                   int bounce) const {
-    // Steps along the ray in a loop, kept (up to kMarchBatch, then one recursion for the rest)
-    // until the radiance behind them is known; then recorded and valued backwards, as the
-    // recursion over single steps would (the same draws and records, in the same order),
-    // without a stack frame per step (a dense voxel medium takes hundreds of steps per ray).
-    typename smc::step_estimator<Strategy>::sample steps[kMarchBatch];
-    glm::vec3 sun[kMarchBatch];
-    int n = 0;
+    // Steps along the ray in a loop, kept on a per-thread stack of steps (reused: no
+    // allocation once it has grown) until the radiance behind them is known; then recorded
+    // and valued backwards, as the recursion over single steps would (the same draws and
+    // records, in the same order), with one stack frame per ray (a ray through a deep medium
+    // takes thousands of steps). A scattered step's ray pushes its steps above these.
+    struct kept {
+      typename smc::step_estimator<Strategy>::sample step;
+      glm::vec3 sun;
+    };
+    thread_local std::vector<kept> steps;
+    const std::size_t first = steps.size();
     glm::vec3 L(0.0f);
     for (;;) {
       if (!(t < e.t1)) {
         L = march_exit(r, e, rng, rec, st, bounce);
-        break;
-      }
-      if (n == kMarchBatch) {
-        L = march(r, e, t, rng, rec, st, bounce);
         break;
       }
       // the step's σ: the medium's, or the voxel run's at t (an empty run is passed whole)
@@ -566,10 +569,10 @@ class integrator {
       const auto s = step_.begin(x, r.d, k_t, k_s, phase_, u);
       note(st, s);
       // the sun's share of k_s·L_i, at the step's point (x ∝ σ e^{-σ s} on the step)
-      sun[n] = glm::vec3(0.0f);
+      glm::vec3 sun(0.0f);
       if (sun_ && k_s > 0.0f && bounce < settings_.max_bounces)
-        sun[n] = k_s * sun_event(x, -r.d, phase_, rng);
-      steps[n++] = s;
+        sun = k_s * sun_event(x, -r.d, phase_, rng);
+      steps.push_back({s, sun});
       if (s.scattered) {
         if (bounce < settings_.max_bounces)
           L = march_ray({x, s.direction()}, rng, rec, st, bounce + 1);
@@ -577,10 +580,11 @@ class integrator {
       }
       t += len;
     }
-    for (int i = n - 1; i >= 0; --i) {
-      step_.record(steps[i], L, rec);
-      L = step_.value(steps[i], L) + sun[i];
+    for (std::size_t i = steps.size(); i-- > first;) {  // indices: the recursion may reallocate
+      step_.record(steps[i].step, L, rec);
+      L = step_.value(steps[i].step, L) + steps[i].sun;
     }
+    steps.resize(first);
     return L;
   }
 
@@ -596,8 +600,8 @@ class integrator {
   glm::vec3 ray_cv(const ray& r, const extent& e, smc::pcg32& rng, Rec& rec, path_stats& st,
                    int bounce, float beta, const pixel_guide& guide, float trace_pdf) const {
     auto next = [&](float scale) {
-      return [&, scale](const ray& child, float pdf) {
-        return below(child, rng, rec, st, bounce + 1, beta * scale, guide, pdf);
+      return [&, scale](const ray& child, float pdf, float weight) {
+        return below(child, rng, rec, st, bounce + 1, beta * scale * weight, guide, pdf);
       };
     };
     if (!e.medium) return exit_radiance(r, e, 1.0f, trace_pdf, rng, rec, st, bounce, next(1.0f));
@@ -681,8 +685,6 @@ class integrator {
     return policy;
   }
 
-  // Ray-marching steps kept per stack frame (march()).
-  static constexpr int kMarchBatch = 32;
   // Scattering events a path's recursion holds (cached vertices, ray-cv segments, ray-march
   // rays); deeper, plain free flight, which loops (method.md, "Deep media: bounded weights").
   static constexpr int kMaxRecursion = 256;

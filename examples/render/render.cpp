@@ -16,6 +16,7 @@
 #include <cstdio>
 #include <exception>
 #include <limits>
+#include <optional>
 #include <string>
 
 int main(int argc, char** argv) {
@@ -152,8 +153,9 @@ int main(int argc, char** argv) {
 
   try {
     render::world scene = render::load_scene(scene_name);
-    if (albedo_opt->count() > 0) render::set_albedo(scene, albedo);
-    if (anisotropy_opt->count() > 0) scene.anisotropy = anisotropy;
+    render::override_medium(
+        scene, albedo_opt->count() > 0 ? std::optional<float>(albedo) : std::nullopt,
+        anisotropy_opt->count() > 0 ? std::optional<float>(anisotropy) : std::nullopt);
     render::render_options opt;
     opt.width = width;
     opt.height = height;

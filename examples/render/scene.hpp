@@ -97,11 +97,12 @@ struct world {
     s.fit_halfspace();
     return s;
   }
-  // The half-space's box for its albedo: 30 mean free paths plus 20 diffusion lengths
-  // 1/√(3(1 - α)) deep (at most 4000), twice as wide, so that light entering through the
-  // box's other faces reaches the view attenuated by e^{-20} or less.
+  // The half-space's box for its albedo and g: 30 mean free paths plus 20 diffusion lengths
+  // 1/√(3(1 - α)(1 - g)) deep (at most 4000), twice as wide, so that light entering through
+  // the box's other faces reaches the view attenuated by e^{-20} or less.
   void fit_halfspace() {
-    const float diffusion = 1.0f / std::sqrt(3.0f * std::fmax(1.0f - albedo, 1e-6f));
+    const float diffusion =
+        1.0f / std::sqrt(3.0f * std::fmax((1.0f - albedo) * (1.0f - anisotropy), 1e-6f));
     const float depth = std::fmin(30.0f + 20.0f * diffusion, 4000.0f) / sigma_t;
     box = {glm::vec3(-depth, -depth, -depth), glm::vec3(depth, depth, 0.0f)};
   }

@@ -11,6 +11,7 @@
 #include <fstream>
 #include <limits>
 #include <map>
+#include <optional>
 #include <set>
 #include <sstream>
 #include <stdexcept>
@@ -188,8 +189,9 @@ world load_scene(const std::string& name) {
                            "; or a scene file ending in .json)");
 }
 
-void set_albedo(world& scene, float albedo) {
-  scene.albedo = albedo;
+void override_medium(world& scene, std::optional<float> albedo, std::optional<float> anisotropy) {
+  if (albedo) scene.albedo = *albedo;
+  if (anisotropy) scene.anisotropy = *anisotropy;
   if (scene.name == "halfspace") scene.fit_halfspace();
 }
 

@@ -13,6 +13,7 @@
 
 #include "scene.hpp"
 
+#include <optional>
 #include <string>
 #include <vector>
 
@@ -23,8 +24,9 @@ std::vector<std::string> scene_names();
 // A built-in scene, or the file at `name` if it ends in ".json". Throws std::runtime_error
 // (with the file, and the JSON path of a bad value) on any error.
 world load_scene(const std::string& name);
-// Sets the scene's albedo (the half-space's box follows it: world::fit_halfspace).
-void set_albedo(world& scene, float albedo);
+// Sets the scene's albedo and g where given (the half-space's box follows them:
+// world::fit_halfspace).
+void override_medium(world& scene, std::optional<float> albedo, std::optional<float> anisotropy);
 // A scene file; relative mesh paths are resolved against the file's directory.
 world load_scene_file(const std::string& path);
 // The same from JSON text (`directory` resolves mesh paths, `origin` names it in errors).
