@@ -39,25 +39,15 @@ render_options options(const char* strategy, estimator_kind kind, std::uint64_t 
 }
 
 // The image mean and its standard error from the pass means (render_session::pass_means).
-struct image_mean {
-  double mean = 0.0, se = 0.0;
-};
-image_mean render_mean(const world& scene, const render_options& o, int spp) {
+mean_estimate render_mean(const world& scene, const render_options& o, int spp) {
   render_session s(scene, o);
   for (int i = 0; i < spp; ++i) s.run_pass();
-  const auto& m = s.pass_means();
-  image_mean r;
-  const double n = double(m.size());
-  for (double v : m) r.mean += v / n;
-  double var = 0.0;
-  for (double v : m) var += (v - r.mean) * (v - r.mean);
-  r.se = std::sqrt(var / (n * (n - 1.0)));
-  return r;
+  return mean_of_passes(s.pass_means());
 }
 
 // |z| within 6 against the closed form (a correct renderer fails less than once in 10^8; a
 // NaN fails).
-void check_exact(const image_mean& m, double exact) {
+void check_exact(const mean_estimate& m, double exact) {
   const double z = (m.mean - exact) / m.se;
   INFO("mean " << m.mean << " +- " << m.se << ", exact " << exact << ", z " << z);
   CHECK(std::abs(z) <= 6.0);
@@ -129,14 +119,14 @@ void check_finite_variance(float albedo, std::uint64_t seed) {
   {
     const world scene = halfspace(albedo, 1.0f);
     const double exact = chandrasekhar_h(albedo).exit_radiance(1.0);
-    const image_mean plain =
+    const mean_estimate plain =
         render_mean(scene, options("mc", estimator_kind::free_flight, seed++), seeds * spp);
     for (const auto& deep : deeps) {
       double chi2 = 0.0, variance = 0.0;
       for (int k = 0; k < seeds; ++k) {
         render_options o = options("is1_cv2", estimator_kind::ray_cv, seed++);
         o.integrator.deep = deep;
-        const image_mean m = render_mean(scene, o, spp);
+        const mean_estimate m = render_mean(scene, o, spp);
         INFO("albedo " << albedo << (deep ? ", ray-cv below" : ", defaults") << ", seed " << k);
         check_exact(m, exact);
         chi2 += (m.mean - exact) * (m.mean - exact) / (m.se * m.se);

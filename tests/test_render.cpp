@@ -64,14 +64,8 @@ seed_study study(const world& scene, render_options o, int runs, int spp, std::u
     for (int i = 0; i < spp; ++i) s.run_pass();
     m.insert(m.end(), s.pass_means().begin(), s.pass_means().end());
   }
-  seed_study s;
-  const double n = double(m.size());
-  for (double v : m) s.mean += v / n;
-  double var = 0.0;
-  for (double v : m) var += (v - s.mean) * (v - s.mean);
-  s.se = std::sqrt(var / (n * (n - 1.0)));
-  s.dof = int(m.size()) - 1;
-  return s;
+  const mean_estimate e = mean_of_passes(m);
+  return {e.mean, e.se, int(m.size()) - 1};
 }
 seed_study study(const world& scene, const char* strategy, estimator_kind kind, int runs, int spp,
                  std::uint64_t seed0, learning_mode learning = learning_mode::staged,

@@ -199,13 +199,9 @@ int main(int argc, char** argv) {
     {
       // the image mean and its standard error from the passes' means (martingale differences
       // around the true mean, also while the cache learns: render_session::pass_means)
-      const auto& pm = session.pass_means();
-      double m = 0.0, v = 0.0;
-      for (double x : pm) m += x / double(pm.size());
-      for (double x : pm) v += (x - m) * (x - m);
-      const double n = double(pm.size());
-      std::printf("image mean %.6f +- %.2e (standard error over %zu passes)\n", m,
-                  n > 1.0 ? std::sqrt(v / (n * (n - 1.0))) : 0.0, pm.size());
+      const render::mean_estimate m = render::mean_of_passes(session.pass_means());
+      std::printf("image mean %.6f +- %.2e (standard error over %zu passes)\n", m.mean, m.se,
+                  session.pass_means().size());
     }
     if (!reference.empty()) {
       const render::reference ref = render::load_reference(reference);

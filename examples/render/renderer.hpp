@@ -19,6 +19,7 @@
 #include <algorithm>
 #include <atomic>
 #include <chrono>
+#include <cmath>
 #include <fstream>
 #include <functional>
 #include <memory>
@@ -28,6 +29,21 @@
 #include <vector>
 
 namespace render {
+
+// The mean of pass means (render_session::pass_means) and its standard error from their
+// spread: they are uncorrelated, so var(mean) = Σ(m_i - mean)² / (n(n - 1)).
+struct mean_estimate {
+  double mean = 0.0, se = 0.0;
+};
+inline mean_estimate mean_of_passes(const std::vector<double>& m) {
+  mean_estimate r;
+  const double n = double(m.size());
+  for (double v : m) r.mean += v / n;
+  double var = 0.0;
+  for (double v : m) var += (v - r.mean) * (v - r.mean);
+  r.se = n > 1.0 ? std::sqrt(var / (n * (n - 1.0))) : 0.0;
+  return r;
+}
 
 enum class learning_mode { staged, immediate };
 
