@@ -14,6 +14,7 @@
 #include <cmath>
 #include <limits>
 #include <optional>
+#include <stdexcept>
 #include <vector>
 
 using namespace render;
@@ -94,7 +95,9 @@ TEST_CASE("halfspace: plain MC and the defaults agree with the closed form", "[h
 }
 
 // At albedo 0.999 paths of more than 1000 scattering events carry 0.5 % of the exit radiance:
-// the former default cut (max_bounces 1000) was 6 standard errors low here; none is made now.
+// with the former default cut (max_bounces 1000) this render was 8.8 standard errors low
+// (z = -8.8); none is made now. Ray marching (plain) hands its paths to free flight after
+// kMaxRecursion scattering events: it agrees too.
 TEST_CASE("halfspace: no path is cut by default (albedo 0.999)", "[halfspace]") {
   const world scene = halfspace(0.999f, 1.0f);
   const double exact = chandrasekhar_h(0.999).exit_radiance(1.0);
@@ -102,6 +105,19 @@ TEST_CASE("halfspace: no path is cut by default (albedo 0.999)", "[halfspace]") 
   o.width = o.height = 16;
   CHECK(integrator_settings{}.max_bounces == std::numeric_limits<int>::max());
   check_exact(render_mean(scene, o, 1024), exact);
+  check_exact(render_mean(scene, options("mc", estimator_kind::ray_march, 6), 128), exact);
+}
+
+TEST_CASE("the weight window's bounds are checked", "[halfspace]") {
+  const world scene = halfspace(0.99f, 1.0f);
+  for (float low : {-1.0f, std::numeric_limits<float>::quiet_NaN(), 10.0f}) {
+    render_options o = options("is1_cv2", estimator_kind::ray_cv, 1);
+    o.integrator.window_low = low;
+    CHECK_THROWS_AS(render_session(scene, o), std::invalid_argument);
+  }
+  render_options o = options("is1_cv2", estimator_kind::ray_cv, 1);
+  o.integrator.window_high = 0.0f;
+  CHECK_THROWS_AS(render_session(scene, o), std::invalid_argument);
 }
 
 namespace {

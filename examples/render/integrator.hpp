@@ -194,6 +194,8 @@ class integrator {
       throw std::invalid_argument(
           "efficiency splitting needs ray-cv below the camera segment (its costs are counted "
           "in segments)");
+    if (!(s.window_low >= 0.0f) || !(s.window_high > 0.0f) || !(s.window_low <= s.window_high))
+      throw std::invalid_argument("the weight window needs 0 <= window-low <= window-high, > 0");
     if (s.nee && s.kind == estimator_kind::ray_march)
       throw std::invalid_argument("next-event estimation: free-flight or ray-cv only");
     if (s.kind == estimator_kind::bdpt && Strategy::uses_cache)
@@ -362,8 +364,8 @@ class integrator {
   // The diffuse vertex where r meets its surface: the point, the emission r sees there, the
   // side's normal, and the continuation's probability q = continue_scale·ρ_max.
   struct surface_point {
-    const material* m;
-    glm::vec3 emitted{0.0f}, n, x;
+    const material* m = nullptr;
+    glm::vec3 emitted{0.0f}, n{0.0f}, x{0.0f};
     float q = 0.0f;
     bool scatters = false;  // reflects, within max_bounces
   };
@@ -388,7 +390,7 @@ class integrator {
   // L + weight·L_next, the continuation traced along `next` (density pdf) if `traced`.
   struct plain_step {
     glm::vec3 L{0.0f}, weight{0.0f};
-    ray next;
+    ray next{};
     float pdf = 0.0f;
     bool traced = false;
   };
@@ -461,7 +463,9 @@ class integrator {
   // collisions on α·G + (f - g)/p with probability α (Russian roulette on the residual).
   // A loop: plain vertices (no cache) add β·(their offset) and multiply the throughput β by
   // their weight; a cached vertex recurses (its record needs the radiance it traced), so the
-  // stack holds the cached vertices only (at most kMaxRecursion: cache_at()).
+  // stack holds the cached vertices only (at most kMaxRecursion: cache_at()). A non-finite
+  // radiance (never made by these scenes) now reaches the first cached vertex above it, whose
+  // finish() rejects it, or the pixel.
   template <typename Rec>
   glm::vec3 free_flight(ray r, smc::pcg32& rng, Rec& rec, path_stats& st, int bounce,
                         float trace_pdf) const {
@@ -618,12 +622,15 @@ class integrator {
     const bool efficient = settings_.splitting == splitting_kind::efficiency &&
                            guide.variance > 0.0f &&
                            !(bounce == 0 && settings_.camera_split != 1.0f);
-    // roulette on the residual (s = W) below the camera segment, s = camera_split·W on it
+    // s = camera_split·W on the camera segment; below it roulette on the residual (s = W)
+    // within the weight window on β
     const auto seg =
-        efficient ? begin(efficiency(beta, guide, bounce))
-                  : begin(smc::weight_window{beta, bounce == 0 ? settings_.camera_split : 1.0f,
-                                             settings_.window_low / settings_.camera_split,
-                                             settings_.window_high / settings_.camera_split});
+        efficient
+            ? begin(efficiency(beta, guide, bounce))
+            : begin(bounce == 0 ? smc::weight_window{1.0f, settings_.camera_split}
+                                : smc::weight_window{
+                                      beta, 1.0f, settings_.window_low / settings_.camera_split,
+                                      settings_.window_high / settings_.camera_split});
     // the radiance behind the segment, weighted T in the base: a surface bounce there is
     // traced with probability T·ρ_max (the T·L_end term stays unbiased, analog in T)
     const float T = seg.transmittance;

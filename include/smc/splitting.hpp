@@ -13,8 +13,9 @@
 //                          inside [β_low, β_high], β/β_high above it (split: each continuation
 //                          leaves at β_high/k), β/β_low below it (roulette: survivors at β_low).
 //                          Booth's weight windows on the path: no product of importance weights
-//                          can grow or shrink without bound along a long path (method.md, "Deep
-//                          media: bounded weights"). β_low = 0, β_high = ∞ is residual_splitting.
+//                          can grow or shrink without bound along a long path (up to the cap of
+//                          max_continuations per segment; method.md, "Deep media: bounded
+//                          weights"). β_low = 0, β_high = ∞ is residual_splitting.
 //   fixed_splitting        s fixed.
 //   efficiency_splitting   EARS-style (Rath et al. 2022): the s that minimises the pixel
 //                          estimator's variance × cost, from the residual second moment the
