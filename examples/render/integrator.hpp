@@ -5,7 +5,8 @@
 //   ray_march   (B, eq. 8-9): steps of optical depth `optical_step`; the scattering point in a
 //              step is drawn ∝ e^{-σ_t s} on [0, Δ]; one new ray per step over the 1 + 4π
 //              domain; every step records.
-//   ray_cv      (C, method.md §8): smc::ray_estimator on every segment in the medium (in a
+//   ray_cv      (C, method.md, "The ray control variate"): smc::ray_estimator on every segment in
+//   the medium (in a
 //              voxel medium by default on the path's first only, free flight below it):
 //              T·L_end + W·∫G' + (W/s)·Σ_j (L̂_i(x_j) - G'(x_j)), W = α(1 - T), the forced
 //              points stratified along the segment, s continuations in expectation chosen by

@@ -1,4 +1,5 @@
-// Directional B-spline grid: the control variate g̃(ω) of one leaf (§4.1; method.md §4).
+// Directional B-spline grid: the control variate g̃(ω) of one leaf (§4.1; method.md, "B-spline
+// grid").
 //
 // W × H control points c_k (a spectrum each) sit at the cell centres
 // ((i + ½)/W, (j + ½)/H) of the (s, t) grid, periodic in s. Two polar values

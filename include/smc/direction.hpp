@@ -1,4 +1,4 @@
-// The (s, t) parameterisation of directions (§4.1; method.md §3).
+// The (s, t) parameterisation of directions (§4.1; method.md, "Directions").
 //
 //   θ from +z, φ = atan2(y, x) wrapped into [0, 2π);
 //   s = φ / 2π ∈ [0, 1),  t = (1 - cos θ) / 2 ∈ [0, 1],  dω = 4π ds dt (equal solid angle).

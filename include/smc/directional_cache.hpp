@@ -1,4 +1,4 @@
-// One leaf's directional radiance cache (§4.1-§4.2; method.md §4).
+// One leaf's directional radiance cache (§4.1-§4.2; method.md, "Directional cache").
 //
 // W × H cells over the (s, t) grid of direction.hpp. Each cell k holds
 //   c_k : a spectrum coefficient of the B-spline control variate g̃ (bspline_grid),
@@ -8,7 +8,7 @@
 // The leaf also learns the second moment of its estimators' residuals (record_residual), which
 // roulette and splitting read (splitting.hpp).
 //
-// record(ω, L), exactly as method.md §4:
+// record(ω, L), exactly as method.md, "Directional cache":
 //   1. g̃ = the control variate in use at ω, evaluated before the update (bilinear for cv2,
 //      c_k for cv1, 0 for cv0, so that q then learns |L|);
 //   2. r = mean over channels of |L - g̃|;
@@ -164,7 +164,8 @@ class directional_cache {
     return {st_to_direction(st), st, pdf, pick.leaf};
   }
 
-  // Adds a record L in direction w (method.md §4); false (and counted) when rejected.
+  // Adds a record L in direction w (method.md, "Directional cache"); false (and counted) when
+  // rejected.
   template <cv_order Order = cv_order::linear>
   bool record(const glm::vec3& w, const Spectrum& L) {
     if (!is_finite(L) || !valid_direction(w)) return reject();

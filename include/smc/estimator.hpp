@@ -5,8 +5,8 @@
 //   Spectrum Li = est.finish(s, L, recorder);  // G + (f - g)/p, and the record goes to recorder
 //
 // In-scatter (eq. 1 on eq. 5): f = L(ω_i)·Φ(ω_o, ω_i), g = g̃(ω_i)/4π, G = ∫ g = mean(c)
-// (method.md §1, §6). G, g and p are all read in begin() from one vertex_view (one leaf state),
-// so each estimate is unbiased whatever the cache learns later (Halton 1962). begin() also
+// (method.md, "Estimators"). G, g and p are all read in begin() from one vertex_view (one leaf
+// state), so each estimate is unbiased whatever the cache learns later (Halton 1962). begin() also
 // takes a vertex_view, so several directions can be drawn from one lookup (splitting), and the
 // view's pdf(ω) weights next-event samples (MIS, docs/embedding.md).
 //

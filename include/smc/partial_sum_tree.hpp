@@ -17,8 +17,8 @@
 // Every prefix is recomputed from the stored totals below it on each write (no accumulated
 // drift: the maintained total equals a from-scratch rebuild bit for bit). Values must be finite
 // and ≥ 0 (asserted); in release builds anything else is stored as 0. At total 0, sample() and
-// probability() fall back to the uniform distribution over the N leaves (method.md §4
-// decision: sample uniformly whenever Σq = 0).
+// probability() fall back to the uniform distribution over the N leaves (method.md,
+// "Directional cache": sample uniformly whenever Σq = 0).
 //
 // Exactness (method.md, "Partial-sum tree"): prefixes are sums rounded *up* (add_up), so every
 // positive member gets a non-empty interval however small it is next to the prefix before it

@@ -1,4 +1,4 @@
-// Phase functions (§3.2, eq. 5) in the conventions of method.md §3: Φ(ω_o, ω_i) with ω_o
+// Phase functions (§3.2, eq. 5) in the conventions of method.md, "Anisotropy": Φ(ω_o, ω_i) with ω_o
 // pointing back toward the previous vertex (toward the camera) and ω_i the trace direction.
 // Both are normalised over ω_i. Each has eval, sample(ω_o, u) → (ω_i, pdf) and pdf, with
 // pdf == eval (perfect importance sampling). Any type with these three members can be passed

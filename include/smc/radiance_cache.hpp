@@ -1,5 +1,5 @@
 // The 5D radiance cache: a spatial octree whose leaves hold directional caches, refining
-// itself as records arrive (§4.3-§4.4; method.md §5).
+// itself as records arrive (§4.3-§4.4; method.md, "Refinement and the root").
 //
 // It starts as one node over the medium's bounds with a 2 × 1 cache. A leaf refines when its
 // mean record counter reaches the threshold T (the method's one parameter):
@@ -213,8 +213,9 @@ class radiance_cache {
   }
   bool is_leaf(index n) const { return tree_.is_leaf(n); }
 
-  // Adds the record (x, ω, L) to the leaf at x (method.md §4), then refines that leaf if its
-  // criterion is met. Returns false if rejected (non-finite L, bad direction, NaN position).
+  // Adds the record (x, ω, L) to the leaf at x (method.md, "Directional cache"), then refines that
+  // leaf if its criterion is met. Returns false if rejected (non-finite L, bad direction, NaN
+  // position).
   template <cv_order Order>
   bool record(const glm::vec3& x, const glm::vec3& w, const Spectrum& L) {
     if (!finite_position(x)) return reject();

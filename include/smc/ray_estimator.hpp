@@ -1,5 +1,5 @@
-// The ray control variate (method.md §8, "ray-cv"): the cache on a whole ray segment, not only
-// at its scattering points, as a two-phase estimator like the others.
+// The ray control variate (method.md, "The ray control variate"): the cache on a whole ray segment,
+// not only at its scattering points, as a two-phase estimator like the others.
 //
 // A segment o + t·d, t ∈ [t_0, t_n], is given by the renderer as homogeneous pieces
 // [t_{i-1}, t_i) with σ_t,i and albedo α_i (one piece for a homogeneous medium; voxel runs or

@@ -105,8 +105,8 @@ S finite_or(const S& v, const S& fallback) {
   return out;
 }
 
-// Mean over channels of |a - b| (method.md §4 step 2), in double: huge finite inputs cannot
-// overflow.
+// Mean over channels of |a - b| (method.md, "Directional cache": the residual q learns), in double:
+// huge finite inputs cannot overflow.
 template <typename A, typename B>
 double mean_abs_difference(const A& a, const B& b) {
   static_assert(channels_of<A> == channels_of<B>, "channel counts differ");

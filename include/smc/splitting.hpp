@@ -1,4 +1,4 @@
-// Russian roulette and splitting for the ray estimator (beyond the paper; method.md §9,
+// Russian roulette and splitting for the ray estimator (beyond the paper; method.md,
 // "Roulette and splitting"). A policy maps what begin() knows about a segment, before any
 // trace, to s, the expected number of continuations (ray_estimator.hpp: n = ⌊s⌋ + [ξ < s - ⌊s⌋],
 // each continuation weighted W/s). Any s > 0 that does not depend on the traced radiance keeps
