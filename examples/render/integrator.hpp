@@ -428,12 +428,21 @@ class integrator {
                           smc::pcg32& rng, Rec& rec, path_stats& st, int bounce,
                           Trace&& trace) const {
     if (!e.hit) return e.back * scene_.background(r.d);
-    const surface_point p = at_surface(r, e, continue_scale, trace_pdf, bounce);
-    if (cached_surface(p, bounce))
-      return e.back * cached_surface_radiance(r, p, rng, rec, st, trace);
-    const plain_step b = plain_surface(r, p, rng, st);
+    const plain_step b = surface_step(r, e, continue_scale, trace_pdf, rng, rec, st, bounce, trace);
     return e.back *
            (b.traced ? b.L + b.weight * trace(b.next, b.pdf, max_component(b.weight)) : b.L);
+  }
+  // The surface vertex at the end of r as a step: a cached one is estimated whole (it traces
+  // through `trace`) and continues no further; a plain one returns its continuation.
+  template <typename Rec, typename Trace>
+  plain_step surface_step(const ray& r, const extent& e, float continue_scale, float trace_pdf,
+                          smc::pcg32& rng, Rec& rec, path_stats& st, int bounce,
+                          Trace&& trace) const {
+    const surface_point p = at_surface(r, e, continue_scale, trace_pdf, bounce);
+    if (!cached_surface(p, bounce)) return plain_surface(r, p, rng, st);
+    plain_step b;
+    b.L = cached_surface_radiance(r, p, rng, rec, st, trace);
+    return b;
   }
   // A cached surface vertex (surface_estimator): G always, the residual (f - g)/p with
   // probability q (residual roulette); the record goes to the same cache.
@@ -481,10 +490,7 @@ class integrator {
       if (!e.medium || !(t < e.t1)) {  // leaves the medium: the background or a surface
         if (!e.hit) return sum + beta * e.back * scene_.background(r.d);
         beta *= e.back;
-        const surface_point p = at_surface(r, e, 1.0f, trace_pdf, bounce);
-        if (cached_surface(p, bounce))
-          return sum + beta * cached_surface_radiance(r, p, rng, rec, st, next);
-        const plain_step b = plain_surface(r, p, rng, st);
+        const plain_step b = surface_step(r, e, 1.0f, trace_pdf, rng, rec, st, bounce, next);
         sum += beta * b.L;
         if (!b.traced) return sum;
         beta *= b.weight;
