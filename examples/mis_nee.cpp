@@ -4,9 +4,10 @@
 // sampling rarely hits it, NEE does) and a large, dim one just below them (NEE by area
 // sampling is noisy so close to it, directional sampling is not), under a dim sky.
 //
-// At a vertex x the in-scattered radiance is F = ∫ f, f = L(x, ω)·Φ. With the vertex's view of
-// the cache (one lookup: its sample/pdf pair and the control variate g = g̃/4π, G = ∫ g) and a
-// light sample ω_l with density p_l, both techniques estimate the same integral:
+// At a vertex x the in-scattered radiance is F = ∫ f, f = L(x, ω)·Φ(ω_o, ω), Φ a
+// Henyey-Greenstein phase function. The vertex's distribution (one lookup: its sample/pdf pair
+// and the phase-aware control variate g = c_k·Φ(ω_o, ω_k), G = ∫ g, docs/method.md, "The vertex
+// distribution") and a light sample ω_l with density p_l both estimate the same integral:
 //   F̂ = G + w_c(ω_c)·(f(ω_c) - g(ω_c))/p_c(ω_c) + w_l(ω_l)·(f(ω_l) - g(ω_l))/p_l(ω_l),
 // unbiased whenever w_c + w_l = 1 where p_l > 0 and w_c = 1 elsewhere. Compared here:
 //   cache    w_c = 1, w_l = 0 (the lights found by cache sampling alone);
@@ -136,9 +137,11 @@ int main() {
   config.threshold = 64.0;
   config.max_depth = 4;
   smc::radiance_cache<glm::vec3> cache(config);
-  const smc::inscatter_estimator<smc::is1_cv2> est(cache);  // defensive ε = 0.1
+  // defensive ε = 0.1; phase-aware: the product form of the vertex distribution
+  const smc::inscatter_estimator<smc::is1_cv2> est(cache, smc::default_defensive, true);
   smc::immediate_recorder<> rec(cache);
-  const smc::isotropic_phase phase;
+  const smc::henyey_greenstein phase(0.4f);
+  const glm::vec3 wo(0.0f, 0.0f, 1.0f);  // toward the previous vertex, the same at every x
   smc::pcg32 rng(42, 7);
   auto channel_sum = [](const glm::vec3& v) { return double(v.x) + double(v.y) + double(v.z); };
 
@@ -149,8 +152,7 @@ int main() {
   };
   for (int i = 0; i < warmup; ++i) {
     const glm::vec3 x = vertex();
-    const auto s =
-        est.begin(x, {0, 0, 1}, phase, {rng.next_float(), rng.next_float(), rng.next_float()});
+    const auto s = est.begin(x, wo, phase, {rng.next_float(), rng.next_float(), rng.next_float()});
     est.finish(s, sc.radiance(x, s.direction()), rec);
   }
   const char* names[] = {"plain MC", "cache", "nee", "balance", "power"};
@@ -159,26 +161,23 @@ int main() {
     const glm::vec3 x = vertex();
     // plain MC: phase sampling alone
     {
-      const auto ps = phase.sample({0, 0, 1}, {rng.next_float(), rng.next_float()});
-      t[0].add(channel_sum(sc.radiance(x, ps.direction) *
-                           (phase.eval({0, 0, 1}, ps.direction) / ps.pdf)));
+      const auto ps = phase.sample(wo, {rng.next_float(), rng.next_float()});
+      t[0].add(channel_sum(sc.radiance(x, ps.direction) * (phase.eval(wo, ps.direction) / ps.pdf)));
     }
     // one lookup; a cache sample ω_c and a light sample ω_l
-    const auto view = est.view(x, {0, 0, 1}, phase);
-    const auto s = est.begin(x, view, {rng.next_float(), rng.next_float(), rng.next_float()});
+    smc::lobe_table table;  // the caller's scratch: Φ(ω_o, ω_k) at the leaf's cell centres
+    const auto d = est.distribution(x, wo, phase, table);
+    const auto s = est.begin(x, d, {rng.next_float(), rng.next_float(), rng.next_float()});
     const glm::vec3 Lc = sc.radiance(x, s.direction());
     const glm::vec3 wl = sc.sample_light(x, rng.next_float(), rng.next_float(), rng.next_float());
     const glm::vec3 Ll = sc.radiance(x, wl);
     const float pc_c = s.pdf, pl_c = sc.light_pdf(x, s.direction());  // densities at ω_c
-    const float pc_l = view.pdf(wl), pl_l = sc.light_pdf(x, wl);      // and at ω_l
+    const float pc_l = d.pdf(wl), pl_l = sc.light_pdf(x, wl);         // and at ω_l
     // the residuals (f - g)/p of each sample under its own technique
-    const glm::vec3 rc =
-        (Lc * view.phase(s.direction()) - view.control(s.direction()) * smc::inv_four_pi) / pc_c;
+    const glm::vec3 rc = (Lc * s.factor - s.g) / pc_c;
     // (a light direction that rounding made miss its light has density 0: no contribution)
-    const glm::vec3 rl = pl_l > 0.0f
-                             ? (Ll * view.phase(wl) - view.control(wl) * smc::inv_four_pi) / pl_l
-                             : glm::vec3(0.0f);
-    const glm::vec3 G = view.mean();
+    const glm::vec3 rl = pl_l > 0.0f ? (Ll * d.factor(wl) - d.control(wl)) / pl_l : glm::vec3(0.0f);
+    const glm::vec3 G = d.integral();
     t[1].add(channel_sum(G + rc));
     t[2].add(channel_sum(G + (pl_c > 0.0f ? glm::vec3(0.0f) : rc) + rl));
     const float wb_l = pl_l > 0.0f ? pl_l / (pc_l + pl_l) : 0.0f;

@@ -16,6 +16,7 @@ set(SMC_TESTS
   test_phase
   test_radiance_cache
   test_estimator
+  test_vertex_distribution
   test_ray_estimator
   test_surface
   test_spectrum

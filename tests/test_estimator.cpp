@@ -309,7 +309,7 @@ TEMPLATE_TEST_CASE("begin_phase is plain MC under any strategy and is not record
     CHECK(s.pdf == Approx(hg.pdf(wo, s.wi)).epsilon(1e-5));
     CHECK(est.begin(x, wo, hg, u).reads_cache());
     const glm::vec3 L = smc_test::field(field_kind::lobe, s.direction());
-    CHECK(est.finish(s, L, rec) == L * (s.phase / s.pdf));
+    CHECK(est.finish(s, L, rec) == L * (s.factor / s.pdf));
   }
   const float nan = std::numeric_limits<float>::quiet_NaN();
   const auto s = est.begin_phase({0.1f, 0.2f, 0.3f}, wo, hg, {0.5f, 0.5f, 0.5f});
@@ -392,18 +392,19 @@ TEST_CASE("a vertex view's pdf(w) is the density its sample() draws with (chi2)"
                              {rng.next_float(), rng.next_float(), rng.next_float()});
     est.finish(s, smc_test::field(field_kind::lobe, s.direction()), rec);
   }
-  phase_table table;
-  const auto view = product ? est.view(x, wo, hg, table) : est.view(x, wo, hg);
+  lobe_table table;
+  const auto view = product ? est.distribution(x, wo, hg, table) : est.distribution(x, wo, hg);
   REQUIRE_FALSE(view.leaf().uniform());
   REQUIRE(view.product() == product);
   if (product) {  // ε = 0 is raised for the product: the phase function keeps its support
     const inscatter_estimator<is1_cv2> no_defensive(cache, 0.0f, true);
-    phase_table t0;
-    CHECK(no_defensive.view(x, wo, hg, t0).defensive() == min_product_defensive);
-    CHECK(no_defensive.view(x, wo, hg).defensive() == 0.0f);
+    lobe_table t0;
+    CHECK(no_defensive.distribution(x, wo, hg, t0).defensive() == min_product_defensive);
+    CHECK(no_defensive.distribution(x, wo, hg).defensive() == 0.0f);
     // importance sampling alone samples the product too; phase sampling (is0) never does
-    CHECK(inscatter_estimator<is1_cv0>(cache, 0.25f, true).view(x, wo, hg, t0).product());
-    CHECK_FALSE(inscatter_estimator<is0_cv2>(cache, 0.25f, true).view(x, wo, hg, t0).product());
+    CHECK(inscatter_estimator<is1_cv0>(cache, 0.25f, true).distribution(x, wo, hg, t0).product());
+    CHECK_FALSE(
+        inscatter_estimator<is0_cv2>(cache, 0.25f, true).distribution(x, wo, hg, t0).product());
   }
   const grid_shape bins{128, 64};
   std::vector<double> observed(bins.cells(), 0.0);
@@ -425,27 +426,28 @@ TEST_CASE("a vertex view's pdf(w) is the density its sample() draws with (chi2)"
   CHECK(double(mismatch) <= 1e-4 * samples);
 }
 
-// A view holds a pointer to its phase function: binding a temporary one is refused at compile
-// time (it would dangle), for the in-scatter and the ray estimators' views and vertex_view.
-// Whether E's view can be given a phase argument of type P (P: a prvalue; const P&: a named
+// A distribution holds a pointer to its phase function: binding a temporary one is refused at
+// compile time (it would dangle), for the in-scatter and the ray estimators' distributions and
+// vertex_distribution itself.
+// Whether E's distribution can be given a phase argument of type P (P: a prvalue; const P&: a named
 // phase), at a point (inscatter_estimator) or at a ray segment's continuation (ray_estimator).
 template <typename E, typename P, typename = void>
 struct views_with : std::false_type {};
 template <typename E, typename P>
 struct views_with<E, P,
-                  std::void_t<decltype(std::declval<const E&>().view(
+                  std::void_t<decltype(std::declval<const E&>().distribution(
                       glm::vec3(0.0f), glm::vec3(0, 0, 1), std::declval<P>()))>> : std::true_type {
 };
 template <typename E, typename P, typename = void>
 struct ray_views_with : std::false_type {};
 template <typename E, typename P>
 struct ray_views_with<E, P,
-                      std::void_t<decltype(std::declval<const E&>().view(
+                      std::void_t<decltype(std::declval<const E&>().distribution(
                           std::declval<const typename E::segment&>(), 0u, std::declval<P>()))>>
     : std::true_type {};
 
-TEST_CASE("a view of a temporary phase function does not compile", "[estimator]") {
-  using V = vertex_view<is1_cv2, glm::vec3, isotropic_phase>;
+TEST_CASE("a distribution of a temporary phase function does not compile", "[estimator]") {
+  using V = vertex_distribution<is1_cv2, glm::vec3, isotropic_phase>;
   STATIC_REQUIRE(views_with<inscatter_estimator<is1_cv2>, const isotropic_phase&>::value);
   STATIC_REQUIRE_FALSE(views_with<inscatter_estimator<is1_cv2>, isotropic_phase>::value);
   STATIC_REQUIRE(ray_views_with<ray_estimator<is1_cv2>, const isotropic_phase&>::value);

@@ -114,7 +114,8 @@ TEST_CASE("positions outside, on faces and corners, and NaN", "[robustness]") {
     const bool out = !(x.x >= -1 && x.x <= 1 && x.y >= -1 && x.y <= 1 && x.z >= -1 && x.z <= 1);
     outside += out;
     const auto s = est.begin(x, {0, 0, 1}, iso, {0.3f, 0.3f, 0.3f});
-    CHECK(cache.is_leaf(s.leaf));
+    REQUIRE(s.hint);
+    CHECK(cache.is_leaf(s.hint->leaf));
     CHECK(finite3(est.value(s, glm::vec3(1.0f))));
   }
   CHECK(cache.stats().outside_points == outside_before + std::uint64_t(outside));

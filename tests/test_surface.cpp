@@ -51,9 +51,9 @@ smc_test::batch_stat run_surface(field_kind f, int n, std::uint64_t seed, float 
   double sum2 = 0.0;
   for (int i = 0; i < n; ++i) {
     const glm::vec3 x = near_point(rng, glm::vec3(0.2f, -0.3f, 0.1f), 0.1f);
-    const auto v = est.view(x, kWo, lobe);
-    const glm::vec3 G = est.integral(v);
-    const auto s = est.begin(x, v, G, next3(rng));
+    lobe_table table;
+    const auto v = est.distribution(x, kWo, lobe, table);
+    const auto s = est.begin(x, v, next3(rng));
     glm::vec3 L(0.0f);
     const float noise = 2.0f * rng.next_float();
     if (s.traced()) {
@@ -74,8 +74,9 @@ void learn(const surface_estimator<is1_cv2>& est, immediate_recorder<>& rec, pcg
   const surface_lobe lobe{kNormal};
   for (int i = 0; i < n; ++i) {
     const glm::vec3 p = near_point(rng, x, r);
-    const auto v = est.view(p, kWo, lobe);
-    const auto s = est.begin(p, v, est.integral(v), next3(rng));
+    lobe_table table;
+    const auto v = est.distribution(p, kWo, lobe, table);
+    const auto s = est.begin(p, v, next3(rng));
     if (s.traced()) est.record(s, smc_test::field(f, s.direction()) + offset, rec);
   }
 }
@@ -110,11 +111,9 @@ TEMPLATE_TEST_CASE("surface estimates are unbiased while the cache learns", "[su
 }
 
 TEST_CASE("product sampling and the surface control variate each lower the variance", "[surface]") {
-  // sampling the cache × the Lambertian factor (surface_view) against the cosine alone on the
-  // step field, and on the smooth field with multiplicative noise (which no control variate
-  // removes) the control variate on top of it. Measured at these seeds: step 3.55 (cosine) →
-  // 1.42; smooth 4.38 → 3.74 (cv1), 3.72 (cv2). The whole-sphere cache mixture that product
-  // sampling replaced gave 5.86 on the step field and 16.7 → 7.2 on the smooth one.
+  // sampling the cache × the Lambertian factor (the product form) against the cosine alone on
+  // the step field, and on the smooth field with multiplicative noise (which no control
+  // variate removes) the control variate on top of it.
   const glm::dvec3 exact = smc_test::exact_integral(field_kind::smooth, cosine_lobe{kNormal}, kWo);
   const glm::dvec3 step =
       smc_test::exact_integral(field_kind::hemisphere, cosine_lobe{kNormal}, kWo);
@@ -132,13 +131,15 @@ TEST_CASE("product sampling and the surface control variate each lower the varia
   CHECK(v_cv2 < 0.9 * v_cv0);
 }
 
-TEST_CASE("a surface view spends no cache sample on cells centred below the surface", "[surface]") {
+TEST_CASE("a surface distribution spends no cache sample on cells centred below the surface",
+          "[surface]") {
   const surface_lobe lobe{kNormal};
   const glm::vec3 x(0.3f, -0.4f, 0.2f);
   pcg32 rng(77, 5);
   const learned_surface l(0.25f, rng, x, 50000, field_kind::smooth, glm::vec3(1.0f));
   const auto& est = l.est;
-  const auto view = est.view(x, kWo, lobe);
+  lobe_table table;
+  const auto view = est.distribution(x, kWo, lobe, table);
   REQUIRE_FALSE(view.leaf().uniform());
   REQUIRE(view.defensive() == 0.25f);
   // u.x ≥ ε: the product component only
@@ -152,23 +153,25 @@ TEST_CASE("a surface view spends no cache sample on cells centred below the surf
   CHECK(below == 0);
 }
 
-TEST_CASE("a surface view's pdf(w) is the density its sample() draws with, and g/p has mean G",
-          "[surface]") {
+TEST_CASE(
+    "a surface distribution's pdf(w) is the density its sample() draws with, and g/p has mean G",
+    "[surface]") {
   const surface_lobe lobe{kNormal};
   const glm::vec3 x(0.3f, -0.4f, 0.2f);
   pcg32 rng(9100, 3);
   const learned_surface l(0.25f, rng, x, 100000, field_kind::lobe, glm::vec3(0.0f));
   const auto& est = l.est;
-  const auto view = est.view(x, kWo, lobe);
+  lobe_table table;
+  const auto view = est.distribution(x, kWo, lobe, table);
   REQUIRE_FALSE(view.leaf().uniform());
-  const glm::vec3 G = est.integral(view);
+  const glm::vec3 G = view.integral();
   const grid_shape bins{128, 64};
   std::vector<double> observed(bins.cells(), 0.0);
   const int samples = 1000000;
   std::uint64_t mismatch = 0;
   smc_test::batch_stat ratio(samples);  // g/p - G, per channel-weighted sum
   for (int i = 0; i < samples; ++i) {
-    const auto s = est.begin(x, view, G, next3(rng));
+    const auto s = est.begin(x, view, next3(rng));
     observed[cell_of_direction(s.direction(), bins)] += 1.0;
     mismatch += !(std::abs(view.pdf(s.direction()) - s.pdf) <= 1e-4f * s.pdf);
     ratio.add(glm::dot(glm::dvec3(s.g) / double(s.pdf) - glm::dvec3(G), kChannelWeights));
@@ -195,14 +198,17 @@ TEST_CASE("a leaf too fine for the surface table uses no control variate, unbias
   pcg32 rng(4, 4);
   for (int i = 0; i < 20000; ++i) {
     const glm::vec3 x = near_point(rng, glm::vec3(0.2f, -0.3f, 0.1f), 0.1f);
-    const auto v = est.view(x, kWo, lobe);
-    const auto s = est.begin(x, v, est.integral(v), next3(rng));
+    lobe_table table;
+    const auto v = est.distribution(x, kWo, lobe, table);
+    const auto s = est.begin(x, v, next3(rng));
     if (s.traced()) est.record(s, smc_test::field(field_kind::smooth, s.direction()), rec);
   }
-  const auto v = est.view(glm::vec3(0.2f, -0.3f, 0.1f), kWo, lobe);
+  lobe_table table;
+  const auto v = est.distribution(glm::vec3(0.2f, -0.3f, 0.1f), kWo, lobe, table);
   REQUIRE(v.leaf().shape().cells() > 4);
-  CHECK(est.integral(v) == glm::vec3(0.0f));
-  const auto s = est.begin(glm::vec3(0.2f, -0.3f, 0.1f), v, glm::vec3(0.0f), next3(rng));
+  CHECK(v.form() == vertex_form::lobe);
+  CHECK(v.integral() == glm::vec3(0.0f));
+  const auto s = est.begin(glm::vec3(0.2f, -0.3f, 0.1f), v, next3(rng));
   CHECK(s.g == glm::vec3(0.0f));
   const glm::dvec3 exact = smc_test::exact_integral(field_kind::smooth, cosine_lobe{kNormal}, kWo);
   const auto stat = run_surface<is1_cv2>(field_kind::smooth, 100000, 77, 0.3f, exact, nullptr, 4);
@@ -210,12 +216,12 @@ TEST_CASE("a leaf too fine for the surface table uses no control variate, unbias
   CHECK(std::abs(stat.mean()) <= smc_test::batch_stat::z_threshold * stat.standard_error());
 }
 
-TEST_CASE("a surface view's G sums every cell centred above the surface, whatever the normal",
-          "[surface]") {
-  // view() builds G in the pass that normalises the product sampling (surface_view): against
-  // the brute-force sum over all cells, for normals all over the sphere (the poles and the
-  // equator included), on caches learned to different depths (coarse and fine leaf shapes).
-  // A visit that skipped one column at a row's horizon was off by 32 %.
+TEST_CASE(
+    "a surface distribution's G sums every cell centred above the surface, whatever the normal",
+    "[surface]") {
+  // G of the product form against the brute-force sum over all cells, for normals all over the
+  // sphere (the poles and the equator included), on caches learned to different depths (coarse
+  // and fine leaf shapes).
   pcg32 rng(31, 7);
   std::vector<glm::vec3> normals = {{0, 0, 1}, {0, 0, -1}, {1, 0, 0}, {0, -1, 0}};
   for (int i = 0; i < 2000; ++i)
@@ -229,14 +235,16 @@ TEST_CASE("a surface view's G sums every cell centred above the surface, whateve
     const surface_lobe learn{kNormal};
     for (int i = 0; i < records; ++i) {
       const glm::vec3 x = near_point(rng, glm::vec3(0.0f), 0.9f);
-      const auto v = est.view(x, kWo, learn);
-      const auto s = est.begin(x, v, est.integral(v), next3(rng));
+      lobe_table table;
+      const auto v = est.distribution(x, kWo, learn, table);
+      const auto s = est.begin(x, v, next3(rng));
       est.record(s, smc_test::field(field_kind::smooth, s.direction()), rec);
     }
     for (const glm::vec3& n : normals) {
       const glm::vec3 x = near_point(rng, glm::vec3(0.0f), 0.9f);
       const surface_lobe lobe{n};
-      const auto v = est.view(x, n, lobe);
+      lobe_table table;
+      const auto v = est.distribution(x, n, lobe, table);
       const grid_shape g = v.leaf().shape();
       if (std::find(widths.begin(), widths.end(), g.width) == widths.end())
         widths.push_back(g.width);
@@ -246,7 +254,7 @@ TEST_CASE("a surface view's G sums every cell centred above the surface, whateve
         if (c > 0.0f) brute += glm::dvec3(v.leaf().coefficient(k)) * double(c);
       }
       brute *= 4.0 / double(g.cells());
-      const glm::dvec3 G(est.integral(v));
+      const glm::dvec3 G(v.integral());
       smc_test::keep_worst(worst, float(glm::length(G - brute) / (1e-6 + glm::length(brute))));
     }
   }

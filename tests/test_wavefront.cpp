@@ -33,7 +33,7 @@ template <typename Recorder>
 glm::vec3 free_flight_wavefront(const world& scene,
                                 const smc::inscatter_estimator<smc::is1_cv2>& est, ray r,
                                 smc::pcg32& rng, Recorder& rec,
-                                std::vector<smc::inscatter_sample<glm::vec3>>& path) {
+                                std::vector<smc::vertex_sample<glm::vec3>>& path) {
   const smc::isotropic_phase phase;
   path.clear();
   glm::vec3 value(0.0f), beta(1.0f), end(0.0f);
@@ -115,7 +115,7 @@ TEST_CASE("free flight: the wavefront recipe records exactly what the recursion 
   const integrator<smc::is1_cv2> recursive(scene, a, set);
   const smc::inscatter_estimator<smc::is1_cv2> est(b, set.defensive);
   smc::immediate_recorder<> ra(a), rb(b);
-  std::vector<smc::inscatter_sample<glm::vec3>> path;
+  std::vector<smc::vertex_sample<glm::vec3>> path;
   path_stats st;
   double worst = 0.0;
   for (int i = 0; i < 60000; ++i) {

@@ -53,6 +53,7 @@
 #include <algorithm>
 #include <cmath>
 #include <cstdint>
+#include <deque>
 #include <limits>
 #include <optional>
 #include <stdexcept>
@@ -310,17 +311,17 @@ class integrator {
     return scene_.sun.radiance * vis * (f * transmittance(shadow, inf, rng));
   }
   // A free-flight vertex's in-scatter sample from the cache, and its light samples weighted by
-  // the view's pdf. Not inlined: its 2-KB phase table then stays out of free_flight's frame,
-  // which the recursion keeps once per bounce.
-  [[gnu::noinline]] smc::inscatter_sample<glm::vec3> cached_vertex(const glm::vec3& x,
-                                                                   const glm::vec3& wo,
-                                                                   smc::pcg32& rng,
-                                                                   glm::vec3& direct) const {
-    smc::phase_table table;  // phase-aware: Φ at the cell centres (is1: the product)
-    const auto v = inscatter_.view(x, wo, phase_, table);
-    const smc::inscatter_sample<glm::vec3> s = inscatter_.begin(x, v, next3(rng), &table);
+  // the distribution's pdf. Not inlined: its 2-KB lobe table then stays out of free_flight's
+  // frame, which the recursion keeps once per bounce.
+  [[gnu::noinline]] smc::vertex_sample<glm::vec3> cached_vertex(const glm::vec3& x,
+                                                                const glm::vec3& wo,
+                                                                smc::pcg32& rng,
+                                                                glm::vec3& direct) const {
+    smc::lobe_table table;  // phase-aware: Φ at the cell centres (the product form)
+    const auto d = inscatter_.distribution(x, wo, phase_, table);
+    const smc::vertex_sample<glm::vec3> s = inscatter_.begin(x, d, next3(rng));
     direct = light_events(
-        x, wo, phase_, [&](const glm::vec3& w) { return v.pdf(w); }, rng);
+        x, wo, phase_, [&](const glm::vec3& w) { return d.pdf(w); }, rng);
     return s;
   }
 
@@ -449,24 +450,37 @@ class integrator {
   template <typename Rec, typename Trace>
   glm::vec3 cached_surface_radiance(const ray& r, const surface_point& p, smc::pcg32& rng, Rec& rec,
                                     path_stats& st, Trace&& trace) const {
-    const smc::surface_lobe slobe{p.n};
-    const auto v = surface_.view(p.x, -r.d, slobe);
     const glm::vec3& rho = p.m->reflectance;
     const float q = p.q;
-    const glm::vec3 L =
-        p.emitted +
-        rho * light_events(
-                  p.x, -r.d, slobe, [&](const glm::vec3& w) { return q * v.pdf(w); }, rng);
-    const glm::vec3 G = surface_.integral(v);
-    if (!(rng.next_float() < q)) return L + rho * G;
-    const auto s = surface_.begin(p.x, v, G, next3(rng));
+    const surface_vertex v = cached_surface_vertex(r, p, rng);
+    const glm::vec3 L = p.emitted + rho * v.direct;
+    if (!v.sample) return L + rho * v.G;
+    const smc::vertex_sample<glm::vec3>& s = *v.sample;
     note(st, s);
     glm::vec3 Li(0.0f);
     if (s.traced()) {
       Li = trace(ray{p.x, s.direction()}, q * s.pdf, max_component(rho) * s.weight() / q);
       surface_.record(s, Li, rec);
     }
-    return L + rho * (G + (surface_.value(s, Li) - G) * (1.0f / q));
+    return L + rho * (v.G + (surface_.value(s, Li) - v.G) * (1.0f / q));
+  }
+  // Its distribution's part: the light samples weighted by q·pdf, G, and the sample drawn with
+  // probability q. Not inlined, for its 2-KB lobe table (as cached_vertex).
+  struct surface_vertex {
+    glm::vec3 direct{0.0f}, G{0.0f};
+    std::optional<smc::vertex_sample<glm::vec3>> sample;
+  };
+  [[gnu::noinline]] surface_vertex cached_surface_vertex(const ray& r, const surface_point& p,
+                                                         smc::pcg32& rng) const {
+    const smc::surface_lobe lobe{p.n};
+    smc::lobe_table table;
+    const auto d = surface_.distribution(p.x, -r.d, lobe, table);
+    surface_vertex v;
+    v.direct = light_events(
+        p.x, -r.d, lobe, [&](const glm::vec3& w) { return p.q * d.pdf(w); }, rng);
+    v.G = d.integral();
+    if (rng.next_float() < p.q) v.sample = surface_.begin(p.x, d, next3(rng));
+    return v;
   }
 
   // A: analog free flight; α·(G + (f - g)/p) at each collision, from roulette_depth
@@ -504,7 +518,7 @@ class integrator {
       const bool roulette = bounce >= settings_.roulette_depth && a < 1.0f;
       if (Strategy::uses_cache && cache_at(bounce)) {
         glm::vec3 direct(0.0f);
-        const smc::inscatter_sample<glm::vec3> s = cached_vertex(x, -r.d, rng, direct);
+        const smc::vertex_sample<glm::vec3> s = cached_vertex(x, -r.d, rng, direct);
         note(st, s);
         if (roulette && !(rng.next_float() < a)) return sum + beta * (a * (s.G + direct));
         const glm::vec3 L = next({x, s.direction()}, s.pdf, 1.0f);
@@ -619,11 +633,13 @@ class integrator {
     ++st.segments;
     const glm::vec2 u{rng.next_float(), rng.next_float()};
     const smc::ray_estimator<Strategy>& est = bounce == 0 ? ray_ : deep_;
+    smc::lobe_table* table = *settings_.phase_aware ? &lobe_table_at(bounce) : nullptr;
     auto begin = [&](const auto& policy) {
       if (!voxels_)
-        return est.begin(r.o, r.d, e.t0, e.t1, scene_.sigma_t, scene_.albedo, policy, u, phase_);
+        return est.begin(r.o, r.d, e.t0, e.t1, scene_.sigma_t, scene_.albedo, policy, u, phase_,
+                         table);
       const auto& p = pieces(r, e);  // exact voxel runs (3D-DDA)
-      return est.begin(r.o, r.d, e.t0, p.data(), std::uint32_t(p.size()), policy, u, phase_);
+      return est.begin(r.o, r.d, e.t0, p.data(), std::uint32_t(p.size()), policy, u, phase_, table);
     };
     // efficiency: EARS below the camera segment; on it too unless camera_split fixes it
     const bool efficient = settings_.splitting == splitting_kind::efficiency &&
@@ -652,10 +668,10 @@ class integrator {
       glm::vec3 direct(0.0f);
       typename smc::ray_estimator<Strategy>::continuation c;
       if constexpr (Strategy::uses_cache) {
-        const auto v = est.view(seg, j, phase_);
-        c = est.scatter(seg, j, v, next3(rng));
+        const auto d = est.distribution(seg, j, phase_, table);
+        c = est.scatter(seg, j, d, next3(rng));
         direct = light_events(
-            c.position(), -r.d, phase_, [&](const glm::vec3& w) { return v.pdf(w); }, rng);
+            c.position(), -r.d, phase_, [&](const glm::vec3& w) { return d.pdf(w); }, rng);
       } else {
         c = est.scatter(seg, j, phase_, next3(rng));
         direct = light_events(
@@ -668,6 +684,14 @@ class integrator {
       result += est.finish(c, L, rec) + direct * c.factor;
     }
     return result;
+  }
+
+  // The lobe table of the ray-cv segment at `bounce` (phase-aware): one per recursion depth and
+  // thread, so a segment's table outlives the continuations below it and no frame holds one.
+  static smc::lobe_table& lobe_table_at(int bounce) {
+    thread_local std::deque<smc::lobe_table> tables;  // a deque: growing keeps references
+    while (tables.size() <= std::size_t(bounce)) tables.emplace_back();
+    return tables[std::size_t(bounce)];
   }
 
   // Whether a free-flight or surface vertex after `bounce` scattering events reads and records

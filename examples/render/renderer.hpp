@@ -136,8 +136,7 @@ class render_session {
     const bool guided = opt_.integrator.splitting == splitting_kind::efficiency && spp_ >= 8;
     const std::function<void(int)> work = [&](int thread) {
       // Per-path counters live on this thread's stack and are written back once: adjacent
-      // per-thread slots updated per path share a cache line (false sharing serialised the
-      // threads: 2 threads ran plain MC no faster than 1).
+      // per-thread slots updated per path would share a cache line (false sharing).
       path_stats local;
       double local_sum = 0.0;
       for (int t; (t = next.fetch_add(1)) < tiles;) {

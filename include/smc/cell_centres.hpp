@@ -1,7 +1,6 @@
 // The centre directions ω_k of a leaf grid's cells (the (s, t) centre of cell k mapped to the
-// sphere), tabulated once per power-of-two shape: the cell-constant control variates
-// g(ω) = c_k·Φ(ω_o, ω_k) (surface_estimator.hpp; the phase-aware in-scatter estimate of
-// estimator.hpp) sum over them, G = (4π/N)·Σ_k c_k·Φ(ω_o, ω_k), exact for the step function
+// sphere), tabulated once per power-of-two shape: the product form of vertex_distribution.hpp
+// sums over them, G = (4π/N)·Σ_k c_k·Φ(ω_o, ω_k), exact for the cell-constant control variate
 // because the (s, t) map is equal-area (every cell has solid angle 4π/N).
 #pragma once
 
@@ -49,16 +48,6 @@ class cell_centre_table {
   int log_cells_ = 0;
   std::uint32_t offset_[max_log + 1][max_log + 1];
   std::vector<glm::vec3> dirs_;
-};
-
-// Φ(ω_o, ω_k) at the cell centres of one shape, computed once for many vertices of the same
-// ω_o (a ray segment's knots and forced points); the phase-aware G reads it for that shape,
-// and is1 samples the product q_k·Φ_k from it (vertex_view). Capacity: the phase-aware
-// control variate's default cell limit (inscatter_estimator's max_cv_cells).
-struct phase_table {
-  static constexpr std::uint32_t capacity = 512;
-  grid_shape shape{0, 0};  // empty
-  float value[capacity];
 };
 
 }  // namespace smc

@@ -288,11 +288,13 @@ class directional_cache {
     return n * (sizeof(Spectrum) + sizeof(counter_type)) + pdf_tree::bytes_for(shape.cells());
   }
 
- private:
+  // A direction a record may carry: finite and non-zero (direction_to_st normalises it).
   static bool valid_direction(const glm::vec3& w) {
     const float len2 = glm::dot(w, w);
     return len2 > 0.0f && std::isfinite(len2);
   }
+
+ private:
   bool reject() {
     ++rejected_;
     return false;

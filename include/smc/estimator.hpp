@@ -1,48 +1,46 @@
 // The SMC estimators of §4.5 (Fig. 2) and eq. 9, with a two-phase API for any renderer:
 //
-//   auto s = est.begin(x, wo, phase, u);       // const, lock- and allocation-free: one snapshot
+//   auto s = est.begin(x, wo, phase, u);       // const, lock- and allocation-free: one leaf state
 //   Spectrum L = my_trace(x, s.direction());   // the renderer's recursion or wavefront queue
 //   Spectrum Li = est.finish(s, L, recorder);  // G + (f - g)/p, and the record goes to recorder
 //
-// In-scatter (eq. 1 on eq. 5): f = L(ω_i)·Φ(ω_o, ω_i), g = g̃(ω_i)/4π, G = ∫ g = mean(c)
-// (method.md, "Estimators"). G, g and p are all read in begin() from one vertex_view (one leaf
-// state), so each estimate is unbiased whatever the cache learns later (Halton 1962). begin() also
-// takes a vertex_view, so several directions can be drawn from one lookup (splitting), and the
-// view's pdf(ω) weights next-event samples (MIS, docs/embedding.md).
+// In-scatter (eq. 1 on eq. 5): f = L(ω_i)·Φ(ω_o, ω_i), with p, g and G from one
+// vertex_distribution (docs/method.md, "The vertex distribution"), so each estimate is unbiased
+// whatever the cache learns later (Halton 1962). begin() also takes a distribution, so several
+// directions can be drawn from one lookup (splitting), and its pdf(ω) weights next-event
+// samples (MIS, docs/embedding.md).
 //
 // Ray-marching step (eq. 8-9): over a step with k_t = e^{-σ_t Δ} and k_s = (1 - k_t)·α, one
 // sample of the virtual domain Ω_t ∪ Ω_s (measure 1 + 4π) estimates k_t·L_behind + k_s·L_i:
-//   G = k_t·g̃(ω_ray) + k_s·mean,   P(Ω_t) ∝ k_t·q(cell of ω_ray), P(Ω_s) ∝ k_s·Σq/N (§4.5).
+//   G = k_t·L̃(ω_ray) + k_s·mean,   P(Ω_t) ∝ k_t·q(cell of ω_ray), P(Ω_s) ∝ k_s·Σq/N (§4.5).
 //
 // Strategies (strategy.hpp): is0 samples the phase function, is1 the defensive mixture
-// (1 - ε)·p_cache + ε·p_phase (vertex_view.hpp; ε = default_defensive unless given). cv0
-// strategies that do not use the cache at all (is0_cv0) record nothing; begin_phase() is that
-// plain sample under any strategy, for vertices where the cache does not pay
-// (reads_cache() false: not recorded).
+// (1 - ε)·p_cache + ε·p_phase (ε = default_defensive unless given). cv0 strategies that do not
+// use the cache at all (is0_cv0) record nothing; begin_phase() is that plain sample under any
+// strategy, for vertices where the cache does not pay (reads_cache() false: not recorded).
 //
-// Random numbers: three per direction, u ∈ [0, 1)³ (vertex_view::sample); the step estimator
-// takes a fourth for its branch.
+// Random numbers: three per direction, u ∈ [0, 1)³ (vertex_distribution::sample); the step
+// estimator takes a fourth for its branch.
 //
 // A non-finite L passed to finish() is not recorded; it is counted through recorder.reject(),
-// and finish() returns the snapshot's G (the estimate with a zero residual: finite, 0 for cv0).
+// and finish() returns the sample's G (the estimate with a zero residual: finite, 0 for cv0).
 // Hardening: a huge finite L whose estimate overflows saturates at ±(largest value) per
 // channel; ω_o and the step's ray direction are normalised, zero or NaN ones become +z.
 #pragma once
 
+#include "smc/cache_record.hpp"
 #include "smc/cell_centres.hpp"
 #include "smc/phase.hpp"
 #include "smc/radiance_cache.hpp"
 #include "smc/recorder.hpp"
 #include "smc/strategy.hpp"
-#include "smc/vertex_view.hpp"
+#include "smc/vertex_distribution.hpp"
 
 #include <cassert>
 #include <cstdint>
+#include <optional>
 
 namespace smc {
-
-// The leaf of a sample that read no leaf (inscatter_estimator::begin_phase).
-inline constexpr std::uint32_t unread_leaf = ~std::uint32_t(0);
 
 namespace detail {
 
@@ -59,8 +57,7 @@ float mean_square(const Spectrum& v) {
                                                        : std::numeric_limits<float>::max();
 }
 
-// finish() = record() + value(), shared by the estimators (CRTP: value() and residual() are
-// the derived's).
+// finish() = record() + value(), shared by the estimators (CRTP: value() is the derived's).
 template <typename Derived, typename Strategy, typename Spectrum>
 class recording_estimator {
  public:
@@ -71,45 +68,67 @@ class recording_estimator {
     return static_cast<const Derived&>(*this).value(s, L);
   }
   // The record half alone (value() is the estimate half), for renderers that estimate with
-  // one L and learn from another. A non-finite L is rejected and counted.
-  // A sample that read no leaf (unread_leaf: inscatter_estimator::begin_phase) is not
-  // recorded (a non-finite L is still counted).
+  // one L and learn from another. A non-finite L is rejected and counted. A sample that read
+  // no leaf (begin_phase) is not recorded (a non-finite L is still counted).
   template <typename Sample, typename Recorder>
   void record(const Sample& s, const Spectrum& L, Recorder& rec) const {
     if (!is_finite(L)) return rec.reject();
-    if (s.leaf == unread_leaf) return;
     if constexpr (Strategy::uses_cache) {
+      if (!s.hint) return;
       const Spectrum residual = static_cast<const Derived&>(*this).value(s, L) - s.G;
-      rec.template record<Strategy::control_variate>(vertex_record<Spectrum>{
-          s.position, s.wi, L, s.g_radiance, s.leaf, s.shape, s.cell, mean_square(residual)});
+      rec.template record<Strategy::control_variate>(
+          cache_record<Spectrum>{s.position, s.wi, L, s.hint, mean_square(residual)});
     }
   }
 };
 
 }  // namespace detail
 
-// The snapshot begin() takes for one in-scatter estimate.
+// One vertex estimate's state after begin(): everything finish() needs.
 template <typename Spectrum>
-struct inscatter_sample {
+struct vertex_sample {
   glm::vec3 position;
-  glm::vec3 wo;         // toward the previous vertex
-  glm::vec3 wi;         // the direction to trace
-  float pdf;            // p(ω_i) > 0
-  float phase;          // Φ(ω_o, ω_i)
-  Spectrum G;           // ∫ g over the sphere
-  Spectrum g_radiance;  // g̃(ω_i), what the record learns with
-  std::uint32_t leaf;
-  grid_shape shape;
-  std::uint32_t cell;
-  Spectrum g;  // the control variate at ω_i: g̃/4π, or c_k·Φ(ω_o, ω_k) (phase-aware)
+  glm::vec3 wo;                               // toward the previous vertex
+  glm::vec3 wi;                               // the direction to trace
+  float pdf;                                  // p(ω_i) > 0
+  float factor;                               // Φ(ω_o, ω_i): f = L·factor
+  Spectrum G;                                 // ∫ g
+  Spectrum g;                                 // g(ω_i)
+  std::optional<record_hint<Spectrum>> hint;  // the leaf state read (none: no leaf read)
+
   const glm::vec3& direction() const { return wi; }
   // false for a begin_phase() sample: no leaf read, nothing to record
-  bool reads_cache() const { return leaf != unread_leaf; }
-  // finish() is affine in L: estimate = offset() + weight()·L. A wavefront renderer can
-  // accumulate it forward like emission and throughput (docs/embedding.md).
+  bool reads_cache() const { return hint.has_value(); }
+  // false where f = 0 (below a surface): nothing to trace, the estimate is G - g/p
+  bool traced() const { return factor > 0.0f; }
+  // G + (f - g)/p for the traced L (a non-finite L: G). Affine in L: offset() + weight()·L, so
+  // a wavefront renderer can accumulate it forward like emission and throughput
+  // (docs/embedding.md).
+  Spectrum value(const Spectrum& L) const {
+    if (!is_finite(L)) return G;
+    // a huge finite L can overflow float arithmetic: saturate rather than return Inf
+    return finite_or(Spectrum(G + scale(L, factor / pdf) - scale(g, 1.0f / pdf)), G);
+  }
   Spectrum offset() const { return G - scale(g, 1.0f / pdf); }
-  float weight() const { return phase / pdf; }
+  float weight() const { return factor / pdf; }
 };
+
+// The sample of distribution d at x for u (a vertex_distribution's draw, g and G with it).
+template <typename Distribution>
+auto sample_vertex(const glm::vec3& x, const Distribution& d, const glm::vec3& u) {
+  using Spectrum = typename Distribution::spectrum;
+  const auto r = d.sample(u);
+  const leaf_view<Spectrum>& l = d.leaf();
+  return vertex_sample<Spectrum>{
+      x,
+      d.wo(),
+      r.direction,
+      r.pdf,
+      d.factor(r.direction),
+      d.integral(),
+      d.control(r),
+      record_hint<Spectrum>{l.node(), l.shape(), r.cell, d.cached_radiance(r.st)}};
+}
 
 template <typename Strategy, typename Spectrum = glm::vec3>
 class inscatter_estimator
@@ -117,144 +136,87 @@ class inscatter_estimator
                                          Spectrum> {
  public:
   using cache_type = radiance_cache<Spectrum>;
-  using sample = inscatter_sample<Spectrum>;
+  using sample = vertex_sample<Spectrum>;
   template <typename Phase>
-  using view_type = vertex_view<Strategy, Spectrum, Phase>;
+  using distribution_type = vertex_distribution<Strategy, Spectrum, Phase>;
   static constexpr cv_order order = Strategy::control_variate;
 
-  // phase_aware (beyond the paper; method.md, "Anisotropy"): the control variate becomes the
-  // cell-constant g(ω) = c_k·Φ(ω_o, ω_k), G = (4π/N)·Σ_k c_k·Φ(ω_o, ω_k) — exact for any
-  // phase function, and close to f = L·Φ where the default g = g̃/4π ignores Φ — and is1
-  // samples the product q_k·Φ_k (vertex_view). O(N) per vertex; leaves of more than
-  // max_cv_cells cells (or non-power-of-two shapes) keep the defaults. Off for is0_cv0 (no
-  // cache).
+  // phase_aware (beyond the paper; docs/method.md, "Anisotropy"): the product form of the
+  // vertex distribution (vertex_distribution.hpp): the cell-constant g = c_k·Φ(ω_o, ω_k), exact
+  // for any phase function and close to f = L·Φ where the paper's g = L̃/4π ignores Φ, and is1
+  // samples the product q_k·Φ_k. O(N) per vertex; leaves of more than max_cv_cells cells (at
+  // most lobe_table::capacity) or of non-power-of-two shapes keep the cache form. Off for
+  // is0_cv0 (no cache).
   explicit inscatter_estimator(const cache_type& cache, float defensive = default_defensive,
-                               bool phase_aware = false, std::uint32_t max_cv_cells = 512)
+                               bool phase_aware = false,
+                               std::uint32_t max_cv_cells = lobe_table::capacity)
       : cache_(&cache),
         eps_(detail::clamp_defensive(defensive)),
-        centres_(phase_aware && Strategy::uses_cache ? max_cv_cells : 0) {}
+        centres_(phase_aware && Strategy::uses_cache
+                     ? (max_cv_cells < lobe_table::capacity ? max_cv_cells : lobe_table::capacity)
+                     : 0) {}
 
   float defensive() const { return eps_; }
   bool phase_aware() const { return centres_.find({1, 1}) != nullptr; }
-  // The cell centres of the phase-aware control variate and product (empty unless
-  // phase_aware()).
+  // The cell centres of the product form (empty unless phase_aware()).
   const cell_centre_table& centres() const { return centres_; }
-  // Fills t for shape and ω_o (made empty if the shape is not tabulated or too large).
-  template <typename Phase>
-  void fill(phase_table& t, grid_shape shape, const Phase& phase, const glm::vec3& wo) const {
-    const glm::vec3* c = centres_.find(shape);
-    t.shape = {0, 0};
-    if (!c || shape.cells() > phase_table::capacity) return;
-    for (std::uint32_t k = 0; k < shape.cells(); ++k) t.value[k] = phase.eval(wo, c[k]);
-    t.shape = shape;
-  }
-  // (4π/N)·Σ_k c_k·Φ(ω_o, ω_k) over a leaf: ∫ L̃·Φ for the cell-constant L̃ (the phase-aware G),
-  // or false if its shape is not tabulated. A table of the leaf's shape (for this ω_o) saves
-  // the N phase evaluations.
-  template <typename Phase>
-  bool phase_integral(const leaf_view<Spectrum>& l, const Phase& phase, const glm::vec3& wo,
-                      Spectrum& G, const phase_table* table = nullptr) const {
-    const glm::vec3* c = centres_.find(l.shape());
-    if (!c) return false;
-    Spectrum sum = spectrum_traits<Spectrum>::zero();
-    const std::uint32_t N = l.shape().cells();
-    if (table && table->shape == l.shape()) {
-      for (std::uint32_t k = 0; k < N; ++k) sum = sum + scale(l.coefficient(k), table->value[k]);
-    } else {
-      for (std::uint32_t k = 0; k < N; ++k)
-        sum = sum + scale(l.coefficient(k), phase.eval(wo, c[k]));
-    }
-    G = scale(sum, four_pi / float(N));
-    return true;
-  }
   const cache_type& cache() const { return *cache_; }
 
-  // The vertex at x: one leaf lookup (the phase must outlive the view).
+  // The vertex at x, ω_o (one leaf lookup) in the cache form. The phase must outlive it.
   template <typename Phase>
-  view_type<Phase> view(const glm::vec3& x, const glm::vec3& wo, const Phase& phase) const {
-    return view_type<Phase>(cache_->view(x), phase, wo, eps_);
+  distribution_type<Phase> distribution(const glm::vec3& x, const glm::vec3& wo,
+                                        const Phase& phase) const {
+    return distribution_type<Phase>(cache_->view(x), phase, wo, eps_);
   }
+  // The same, phase-aware: fills `table` with Φ(ω_o, ·) at the leaf's cell centres, the
+  // product form's (made empty, and the cache form used, if not phase-aware or the shape is
+  // not tabulated). The table must outlive the distribution.
   template <typename Phase>
-  view_type<Phase> view(const glm::vec3&, const glm::vec3&,
-                        const Phase&&) const = delete;  // dangles
-  // The same, phase-aware: fills `table` with Φ(ω_o, ·) at the leaf's cell centres, which
-  // is1 then samples the product q_k·Φ_k with (vertex_view) and begin(x, v, u, &table) reads
-  // G from. Not phase-aware (or a shape not tabulated): the view above, `table` made empty.
-  // The table must outlive the view.
-  template <typename Phase>
-  view_type<Phase> view(const glm::vec3& x, const glm::vec3& wo, const Phase& phase,
-                        phase_table& table) const {
+  distribution_type<Phase> distribution(const glm::vec3& x, const glm::vec3& wo, const Phase& phase,
+                                        lobe_table& table) const {
     const leaf_view<Spectrum> l = cache_->view(x);
-    fill(table, l.shape(), phase, safe_normalize(wo));
-    return view_type<Phase>(l, phase, wo, eps_, &table);
+    table.fill(centres_, l.shape(), phase, safe_normalize(wo));
+    return distribution_type<Phase>(l, phase, wo, eps_, &table);
   }
   template <typename Phase>
-  view_type<Phase> view(const glm::vec3&, const glm::vec3&, const Phase&&,
-                        phase_table&) const = delete;  // dangles
+  distribution_type<Phase> distribution(const glm::vec3&, const glm::vec3&,
+                                        const Phase&&) const = delete;  // dangles
+  template <typename Phase>
+  distribution_type<Phase> distribution(const glm::vec3&, const glm::vec3&, const Phase&&,
+                                        lobe_table&) const = delete;  // dangles
 
-  // Fig. 2, first half: locate the leaf, draw ω_i, read G and g̃(ω_i) from that one state.
+  // Fig. 2, first half: locate the leaf, draw ω_i, read G and g(ω_i) from that one state.
   template <typename Phase>
   sample begin(const glm::vec3& x, const glm::vec3& wo, const Phase& phase,
                const glm::vec3& u) const {
     if constexpr (!Strategy::uses_cache) {
       return begin_phase(x, wo, phase, u);
     } else if (phase_aware()) {
-      phase_table table;  // G's Φ_k (is1: and the product's)
-      return begin(x, view(x, wo, phase, table), u, &table);
+      lobe_table table;
+      return begin(x, distribution(x, wo, phase, table), u);
     } else {
-      return begin(x, view(x, wo, phase), u);
+      return begin(x, distribution(x, wo, phase), u);
     }
   }
   // Plain Monte Carlo at x, whatever the strategy: ω_i from the phase function alone, no
-  // cache read (G = g = 0, value = L·Φ/p). Such a sample must not be recorded: a renderer
-  // uses it where the cache does not pay (docs/method.md, "Heterogeneous media").
+  // cache read (G = g = 0, value = L·Φ/p). Such a sample is not recorded: a renderer uses it
+  // where the cache does not pay (docs/method.md, "Heterogeneous media").
   template <typename Phase>
   static sample begin_phase(const glm::vec3& x, const glm::vec3& wo, const Phase& phase,
                             const glm::vec3& u) {
     const glm::vec3 w = safe_normalize(wo);
     const phase_sample ps = phase.sample(w, {u.y, u.z});
     const Spectrum zero = spectrum_traits<Spectrum>::zero();
-    return {x,  w, ps.direction, ps.pdf, phase.eval(w, ps.direction), zero, zero, unread_leaf,
-            {}, 0, zero};
+    return {x, w, ps.direction, ps.pdf, phase.eval(w, ps.direction), zero, zero, std::nullopt};
   }
-  // The same from a view of the vertex at x (several draws share one lookup).
-  // (table: Φ at the cell centres for v's ω_o, optional; phase-aware only.)
+  // The same from a distribution of the vertex at x (several draws share one lookup).
   template <typename Phase>
-  sample begin(const glm::vec3& x, const view_type<Phase>& v, const glm::vec3& u,
-               const phase_table* table = nullptr) const {
-    const auto d = v.sample(u);
-    const Spectrum g_radiance = v.control_at(d.st);
-    sample s{x,
-             v.wo(),
-             d.direction,
-             d.pdf,
-             v.phase(d.direction),
-             v.mean(),
-             g_radiance,
-             v.leaf().node(),
-             v.leaf().shape(),
-             d.cell,
-             scale(g_radiance, inv_four_pi)};
-    if constexpr (order != cv_order::none) {
-      const leaf_view<Spectrum>& l = v.leaf();
-      if (phase_integral(l, v.phase_function(), v.wo(), s.G, table)) {  // phase-aware
-        // g from the same Φ values as G (the table's when it was used), so E[g/p] = G
-        // exactly whatever phase or ω_o the table was filled with
-        const float phi = table && table->shape == l.shape()
-                              ? table->value[d.cell]
-                              : v.phase(centres_.find(l.shape())[d.cell]);
-        s.g = scale(l.coefficient(d.cell), phi);
-      }
-    }
-    return s;
+  sample begin(const glm::vec3& x, const distribution_type<Phase>& d, const glm::vec3& u) const {
+    return sample_vertex(x, d, u);
   }
 
   // G + (f - g)/p with f = L·Φ for the traced L (finish = record + value).
-  Spectrum value(const sample& s, const Spectrum& L) const {
-    if (!is_finite(L)) return s.G;
-    // a huge finite L can overflow float arithmetic: saturate rather than return Inf
-    return finite_or(Spectrum(s.G + scale(L, s.phase / s.pdf) - scale(s.g, 1.0f / s.pdf)), s.G);
-  }
+  Spectrum value(const sample& s, const Spectrum& L) const { return s.value(L); }
 
   // Convenience: begin, trace(x, ω_i) → L, finish.
   template <typename Phase, typename Trace, typename Recorder>
@@ -277,16 +239,13 @@ struct step_sample {
   glm::vec3 position;  // where the step's scattering is evaluated
   glm::vec3 wi;        // the direction to trace: ω_i, or the ray's own direction
   float pdf;           // P(Ω_t), or the joint density of Ω_s at ω_i
-  float phase;         // Φ(ω_o, ω_i) (scattered only)
+  float factor;        // Φ(ω_o, ω_i) (scattered only)
   float k_t, k_s;
-  Spectrum G;           // k_t·g̃(ω_ray) + k_s·mean
-  Spectrum g_radiance;  // g̃ at the traced direction
-  std::uint32_t leaf;
-  grid_shape shape;
-  std::uint32_t cell;
+  Spectrum G;                                 // k_t·L̃(ω_ray) + k_s·mean
+  std::optional<record_hint<Spectrum>> hint;  // the leaf state (its L̃ at the traced direction)
   const glm::vec3& direction() const { return wi; }
   // The factor f/p applies to the traced L: k_s·Φ/p or k_t/P(Ω_t).
-  float weight() const { return (scattered ? k_s * phase : k_t) / pdf; }
+  float weight() const { return (scattered ? k_s * factor : k_t) / pdf; }
 };
 
 template <typename Strategy, typename Spectrum = glm::vec3>
@@ -301,7 +260,7 @@ class step_estimator
       : cache_(&cache), eps_(detail::clamp_defensive(defensive)) {}
 
   // One step at x of a ray travelling along `dir` (unit). u.x picks the branch, (u.y, u.z, u.w)
-  // are the direction's three numbers (vertex_view::sample).
+  // are the direction's three numbers (vertex_distribution::sample).
   template <typename Phase>
   sample begin(const glm::vec3& x, const glm::vec3& dir_in, float k_t, float k_s,
                const Phase& phase, const glm::vec4& u) const {
@@ -313,27 +272,18 @@ class step_estimator
     const float pt_analog = sum > 0.0f ? k_t / sum : 1.0f;  // is0: ∝ k_t and k_s
     const glm::vec3 ud{u.y, u.z, u.w};
     if constexpr (!Strategy::uses_cache) {
-      if (u.x < pt_analog) return {false, x, dir, pt_analog, 0.0f, k_t, k_s, zero, zero, 0, {}, 0};
+      if (u.x < pt_analog) return {false, x, dir, pt_analog, 0.0f, k_t, k_s, zero, std::nullopt};
       const phase_sample ps = phase.sample(wo, {u.z, u.w});
-      return {true,
-              x,
-              ps.direction,
-              (1.0f - pt_analog) * ps.pdf,
-              phase.eval(wo, ps.direction),
-              k_t,
-              k_s,
-              zero,
-              zero,
-              0,
-              {},
-              0};
+      return {
+          true, x,    ps.direction, (1.0f - pt_analog) * ps.pdf, phase.eval(wo, ps.direction), k_t,
+          k_s,  zero, std::nullopt};
     } else {
-      const vertex_view<Strategy, Spectrum, Phase> v(cache_->view(x), phase, wo, eps_);
+      const vertex_distribution<Strategy, Spectrum, Phase> v(cache_->view(x), phase, wo, eps_);
       const leaf_view<Spectrum>& c = v.leaf();
       const glm::vec2 st_ray = direction_to_st(dir);
       const std::uint32_t cell_ray = cell_of(st_ray, c.shape());
-      const Spectrum g_ray = v.control_at(st_ray);
-      const Spectrum G = scale(g_ray, k_t) + scale(v.mean(), k_s);
+      const Spectrum g_ray = v.cached_radiance(st_ray);
+      const Spectrum G = scale(g_ray, k_t) + scale(v.integral(), k_s);
       // P(Ω_t) of the cache's choice: masses k_t·q(ω_ray) and k_s·Σq/N, i.e. in proportion
       // k_t·p_cache(ω_ray) : k_s/4π (§4.5)
       float pt_cache = pt_analog;
@@ -344,26 +294,35 @@ class step_estimator
       const float eps = Strategy::importance_sampling ? eps_ : 1.0f;  // is0: analog only
       const float pt = (1.0f - eps) * pt_cache + eps * pt_analog;
       if (u.x < pt)
-        return {false, x, dir, pt, 0.0f, k_t, k_s, G, g_ray, c.node(), c.shape(), cell_ray};
+        return {false, x,    dir,
+                pt,    0.0f, k_t,
+                k_s,   G,    record_hint<Spectrum>{c.node(), c.shape(), cell_ray, g_ray}};
       // Ω_s: the joint density is (1 - P_t)·p(ω) with p the mixture whose cache weight is
       // (1-ε)(1-P_t^cache) / (1 - P_t): sampled as that two-component mixture
       const float w_cache = (1.0f - eps) * (1.0f - pt_cache), w_phase = eps * (1.0f - pt_analog);
       const float e = w_cache + w_phase > 0.0f ? w_phase / (w_cache + w_phase) : 1.0f;
-      const vertex_view<Strategy, Spectrum, Phase> vs(c, phase, wo, e);
+      const vertex_distribution<Strategy, Spectrum, Phase> vs(c, phase, wo, e);
       const auto d = vs.sample(ud);
-      return {true,      x,     d.direction, (1.0f - pt) * d.pdf, phase.eval(wo, d.direction),
-              k_t,       k_s,   G,           vs.control_at(d.st), c.node(),
-              c.shape(), d.cell};
+      return {true,
+              x,
+              d.direction,
+              (1.0f - pt) * d.pdf,
+              phase.eval(wo, d.direction),
+              k_t,
+              k_s,
+              G,
+              record_hint<Spectrum>{c.node(), c.shape(), d.cell, vs.cached_radiance(d.st)}};
     }
   }
 
   // G + (f - g)/p over the virtual domain (finish = record + value, from the base).
   Spectrum value(const sample& s, const Spectrum& L) const {
     if (!is_finite(L)) return s.G;
+    const Spectrum g = s.hint ? s.hint->control : spectrum_traits<Spectrum>::zero();
     const Spectrum v =
-        s.G + (s.scattered ? scale(Spectrum(scale(L, s.phase) - scale(s.g_radiance, inv_four_pi)),
-                                   s.k_s / s.pdf)
-                           : scale(Spectrum(L - s.g_radiance), s.k_t / s.pdf));
+        s.G + (s.scattered
+                   ? scale(Spectrum(scale(L, s.factor) - scale(g, inv_four_pi)), s.k_s / s.pdf)
+                   : scale(Spectrum(L - g), s.k_t / s.pdf));
     return finite_or(v, s.G);
   }
 

@@ -24,8 +24,10 @@
 // (immediate learning is single-threaded; see recorder.hpp).
 #pragma once
 
+#include "smc/cache_record.hpp"
 #include "smc/directional_cache.hpp"
 #include "smc/octree.hpp"
+#include "smc/radiance_cache_config.hpp"
 #include "smc/snapshot.hpp"
 
 #include <algorithm>
@@ -33,66 +35,28 @@
 #include <cmath>
 #include <cstdint>
 #include <limits>
+#include <optional>
 #include <sstream>
 #include <stdexcept>
 #include <string>
 #include <utility>
+#include <vector>
 
 namespace smc {
 
-struct radiance_cache_config {
-  aabb bounds{glm::vec3(-1.0f), glm::vec3(1.0f)};
-  // Refinement criterion T on a leaf's mean record counter (§4.4). The paper used 256 and
-  // 512; lower adapts faster but risks refining under-populated caches (still unbiased).
-  double threshold = 256.0;
-  // Octree depth bound; a leaf at depth d holds 2·4^min(d, max_directional_depth) cells.
-  std::uint32_t max_depth = 8;
-  // Beyond the paper: the depth after which a split is spatial only (the copies keep their
-  // directional resolution and counters are divided by 8 = 2^3 instead of 32 = 2^5). The
-  // default keeps the paper's coupled 5D split at every depth (method.md, "Refinement").
-  std::uint32_t max_directional_depth = 12;
+template <typename Spectrum>
+class radiance_cache;
+template <typename Spectrum>
+class staged_recorder;
 
-  // The directional resolution of a leaf at octree depth d.
-  grid_shape shape_at(std::uint32_t d) const {
-    const std::uint32_t e = d < max_directional_depth ? d : max_directional_depth;
-    return {2u << e, 1u << e};
-  }
-  // Bound on the bytes of all allocations behind the cache (stats().bytes).
-  std::size_t memory_budget = std::size_t(1) << 30;
-
-  // Throws std::invalid_argument with a message naming the bad field.
-  void validate() const {
-    std::ostringstream err;
-    if (!bounds.valid()) err << "bounds must be finite with lower < upper on every axis; ";
-    if (!(threshold >= 1.0) || !std::isfinite(threshold))
-      err << "threshold must be finite and >= 1 (got " << threshold << "); ";
-    if (max_depth > 12)
-      err << "max_depth must be <= 12 (2·4^12 = 33M cells per leaf; got " << max_depth << "); ";
-    if (max_directional_depth > 12)
-      err << "max_directional_depth must be <= 12 (got " << max_directional_depth << "); ";
-    if (memory_budget == 0) err << "memory_budget must be > 0; ";
-    const std::string msg = err.str();
-    if (!msg.empty()) throw std::invalid_argument("smc::radiance_cache_config: " + msg);
-  }
+// What one stage boundary did (merge_stage, recorder.hpp).
+struct stage_summary {
+  std::uint64_t records = 0, rejected = 0, stale = 0, leaves_touched = 0;
+  std::uint64_t unkeyed = 0;  // of the rejected: records made before their path's begin_path
 };
-
-// The paper's Table 1 columns, plus the counters of refused and rejected work.
-struct radiance_cache_stats {
-  std::uint32_t depth = 0;             // deepest leaf
-  std::size_t nodes = 0;               // octree nodes
-  std::size_t leaves = 0;              // directional caches
-  std::uint64_t cells = 0;             // Σ cells over all leaves
-  std::size_t bytes = 0;               // all allocations, from their real sizes
-  std::uint64_t records = 0;           // accepted records
-  std::uint64_t splits = 0;            // refinements carried out
-  std::uint64_t refused_depth = 0;     // refinements refused by max_depth
-  std::uint64_t refused_budget = 0;    // refinements refused by memory_budget
-  std::uint64_t rejected_records = 0;  // non-finite radiance (begin_phase's too), bad ω or x,
-                                       // staged records of no begun path (recorder.hpp)
-  std::uint64_t stale_records = 0;     // staged records whose leaf had split since (recorder.hpp)
-  std::uint64_t outside_points = 0;    // positions clamped into the bounds (queries and records)
-  std::uint64_t stages = 0;            // finish_stage() calls (stage boundaries)
-};
+template <typename Spectrum, typename Executor>
+stage_summary merge_stage(radiance_cache<Spectrum>&, std::vector<staged_recorder<Spectrum>>&,
+                          unsigned, Executor&&);
 
 template <typename Spectrum = glm::vec3>
 class radiance_cache {
@@ -213,54 +177,83 @@ class radiance_cache {
   }
   bool is_leaf(index n) const { return tree_.is_leaf(n); }
 
-  // Adds the record (x, ω, L) to the leaf at x (method.md, "Directional cache"), then refines that
-  // leaf if its criterion is met. Returns false if rejected (non-finite L, bad direction, NaN
-  // position).
+  // Adds the record (x, ω, L) to the leaf at x (docs/method.md, "Directional cache"), then
+  // refines that leaf if its criterion is met. With a hint whose leaf still has its shape, the
+  // record goes to the hinted cell with the hinted L̃, without a lookup; with a residual, that
+  // goes to the leaf's residual moment. Returns false if rejected (counted: non-finite L, bad
+  // direction, NaN position).
+  template <cv_order Order>
+  bool record(const cache_record<Spectrum>& r) {
+    index n = r.hint ? r.hint->leaf : index(0);
+    if (r.hint && n < tree_.node_count() && tree_.is_leaf(n) &&
+        tree_.payload(n).shape() == r.hint->shape) {
+      if (!tree_.payload(n).record_in_cell(r.hint->cell, r.radiance, r.hint->control))
+        return reject();
+    } else {
+      if (!finite_position(r.position)) return reject();
+      n = tree_.locate(r.position).leaf;
+      if (!tree_.payload(n).template record<Order>(r.direction, r.radiance)) return reject();
+    }
+    if (r.residual2) tree_.payload(n).record_residual(*r.residual2);
+    accepted(n);
+    return true;
+  }
   template <cv_order Order>
   bool record(const glm::vec3& x, const glm::vec3& w, const Spectrum& L) {
-    if (!finite_position(x)) return reject();
-    const index n = tree_.locate(x).leaf;
-    if (!tree_.payload(n).template record<Order>(w, L)) return reject();
-    accepted(n);
-    return true;
+    return record<Order>(cache_record<Spectrum>{x, w, L});
   }
-
-  // As record(), reusing an estimator's query: if node `n` is still a leaf with the shape
-  // `shape` it had then, the record goes to `cell` with the control-variate value g already
-  // evaluated; otherwise (the tree refined meanwhile) it falls back to record().
+  // The hint a query at (x, ω) would give (x clamped into the bounds, counted), for a record of
+  // a direction no distribution drew (staged learning needs one: recorder.hpp); none for a
+  // position or direction record() would reject.
   template <cv_order Order>
-  bool record_hinted(index n, grid_shape shape, std::uint32_t cell, const glm::vec3& x,
-                     const glm::vec3& w, const Spectrum& L, const Spectrum& g) {
-    if (n < tree_.node_count() && tree_.is_leaf(n) && tree_.payload(n).shape() == shape) {
-      if (!tree_.payload(n).record_in_cell(cell, L, g)) return reject();
-      accepted(n);
-      return true;
-    }
-    return record<Order>(x, w, L);
-  }
-  // As record_hinted(), and the squared residual r2 of the estimate that made the record goes
-  // to the leaf's residual moment (the leaf at x if n has split meanwhile).
-  template <cv_order Order>
-  bool record_hinted(index n, grid_shape shape, std::uint32_t cell, const glm::vec3& x,
-                     const glm::vec3& w, const Spectrum& L, const Spectrum& g, float r2) {
-    if (!(n < tree_.node_count() && tree_.is_leaf(n) && tree_.payload(n).shape() == shape)) {
-      if (!finite_position(x)) return reject();
-      n = tree_.locate(x).leaf;
-      if (!tree_.payload(n).template record<Order>(w, L)) return reject();
-    } else if (!tree_.payload(n).record_in_cell(cell, L, g)) {
-      return reject();
-    }
-    tree_.payload(n).record_residual(r2);
-    accepted(n);
-    return true;
+  std::optional<record_hint<Spectrum>> hint(const glm::vec3& x, const glm::vec3& w) const {
+    if (!finite_position(x) || !leaf_cache::valid_direction(w)) return std::nullopt;
+    const leaf_view<Spectrum> l = view(x);
+    const glm::vec2 st = direction_to_st(w);
+    return record_hint<Spectrum>{l.node(), l.shape(), cell_of(st, l.shape()),
+                                 l.template control_at<Order>(st)};
   }
 
   // Counts a record refused before it reached the cache (e.g. a non-finite L in finish()).
   void count_rejected() { ++rejected_; }
 
-  // Staged learning (recorder.hpp). apply_to_leaf adds one record to leaf n's cell without
-  // refining and without counting, and defers the leaf's PDF-tree update to flush_leaf(n)
-  // (one pass for all of its records); records to different leaves may be applied
+  radiance_cache_stats stats() const {
+    radiance_cache_stats s;
+    s.depth = tree_.max_depth();
+    s.nodes = tree_.node_count();
+    s.leaves = tree_.leaf_count();
+    tree_.for_each_leaf([&](index, const leaf_cache& c) { s.cells += c.cells(); });
+    s.bytes = bytes();
+#ifndef NDEBUG
+    std::size_t recount = 0;
+    tree_.for_each_leaf([&](index, const leaf_cache& c) { recount += c.heap_bytes(); });
+    assert(recount == leaf_heap_bytes_);
+#endif
+    s.records = records_;
+    s.splits = splits_;
+    s.refused_depth = refused_depth_;
+    s.refused_budget = refused_budget_;
+    s.rejected_records = rejected_;
+    s.stale_records = stale_;
+    s.outside_points = tree_.outside_points();
+    s.stages = stages_;
+    return s;
+  }
+
+  // Bytes of every allocation: the octree's two arrays and each leaf's cells, O(1): the
+  // leaves' share is kept up to date by every split (stats() checks it against a recount).
+  std::size_t bytes() const {
+    return sizeof(*this) + tree_.bytes() + leaf_heap_bytes_ + snapshot_.bytes();
+  }
+
+ private:
+  template <typename S, typename E>
+  friend stage_summary merge_stage(radiance_cache<S>&, std::vector<staged_recorder<S>>&, unsigned,
+                                   E&&);
+
+  // Staged learning: merge_stage's steps (recorder.hpp). apply_to_leaf adds one record to leaf n's
+  // cell without refining and without counting, and defers the leaf's PDF-tree update to
+  // flush_leaf(n) (one pass for all of its records); records to different leaves may be applied
   // concurrently. The caller then counts them with count_records() and calls refine_if_due()
   // per leaf, which flushes first if the caller has not.
   // A record whose leaf has split since its query (kept across a stage boundary), or whose
@@ -299,36 +292,6 @@ class radiance_cache {
     ++stages_;
   }
 
-  radiance_cache_stats stats() const {
-    radiance_cache_stats s;
-    s.depth = tree_.max_depth();
-    s.nodes = tree_.node_count();
-    s.leaves = tree_.leaf_count();
-    tree_.for_each_leaf([&](index, const leaf_cache& c) { s.cells += c.cells(); });
-    s.bytes = bytes();
-#ifndef NDEBUG
-    std::size_t recount = 0;
-    tree_.for_each_leaf([&](index, const leaf_cache& c) { recount += c.heap_bytes(); });
-    assert(recount == leaf_heap_bytes_);
-#endif
-    s.records = records_;
-    s.splits = splits_;
-    s.refused_depth = refused_depth_;
-    s.refused_budget = refused_budget_;
-    s.rejected_records = rejected_;
-    s.stale_records = stale_;
-    s.outside_points = tree_.outside_points();
-    s.stages = stages_;
-    return s;
-  }
-
-  // Bytes of every allocation: the octree's two arrays and each leaf's cells, O(1): the
-  // leaves' share is kept up to date by every split (stats() checks it against a recount).
-  std::size_t bytes() const {
-    return sizeof(*this) + tree_.bytes() + leaf_heap_bytes_ + snapshot_.bytes();
-  }
-
- private:
   // §4.3: the root starts with 2 zero cells and samples uniformly until it refines.
   static leaf_cache root_cache() {
     leaf_cache c({2, 1});

@@ -10,9 +10,9 @@
 //   L̂ = T·L_behind + W·∫_0^1 G' du + (W/s) Σ_{j<n} (L̂_i(x(u_j)) - G'(u_j)),
 //   n = ⌊s⌋ + [ξ < s - ⌊s⌋]  (Russian roulette for s < 1, splitting above),
 //   u_j = (j + ξ')/n         (stratified forced-scattering points along the segment),
-// each L̂_i an in-scatter SMC estimate at x(u_j) (estimator.hpp) from one vertex_view. Unbiased
-// for any s > 0 chosen before the traces (the SplittingPolicy; splitting.hpp learns it from
-// the cache) and any G' fixed before them.
+// each L̂_i an in-scatter SMC estimate at x(u_j) (estimator.hpp) from one vertex_distribution.
+// Unbiased for any s > 0 chosen before the traces (the SplittingPolicy; splitting.hpp learns it
+// from the cache) and any G' fixed before them.
 //
 // G' (ray_cv_config::control):
 //   knots (default): linear in u through the leaf means at u_k = (k + ½)/K and constant beyond
@@ -72,9 +72,6 @@ struct ray_segment {
   std::uint32_t leaf[max_continuations];  // the leaf containing x(u_j)
   float distance[max_continuations];      // t(u_j): the forced-scattering distances
   Spectrum g_prime[max_continuations];    // G'(u_j)
-  // phase-aware: Φ(-d, ω_k) at the cell centres of the first knot's leaf shape, shared by the
-  // knots and the continuations' in-scatter estimates (all of ω_o = -d)
-  phase_table phase;
 
   // The segment's estimate without its continuations: T·L_behind + W·∫G'.
   Spectrum base(const Spectrum& behind) const { return scale(behind, transmittance) + control; }
@@ -85,7 +82,7 @@ struct ray_segment {
 // One continuation: the in-scatter sample at x_j and what to subtract from its estimate.
 template <typename Spectrum>
 struct ray_continuation {
-  inscatter_sample<Spectrum> scatter;
+  vertex_sample<Spectrum> scatter;
   Spectrum g_prime;  // G'(u_j)
   float factor;      // W/s
   const glm::vec3& position() const { return scatter.position; }
@@ -101,6 +98,8 @@ class ray_estimator {
   using cache_type = radiance_cache<Spectrum>;
   using segment = ray_segment<Spectrum>;
   using continuation = ray_continuation<Spectrum>;
+  template <typename Phase>
+  using distribution_type = vertex_distribution<Strategy, Spectrum, Phase>;
   static constexpr bool uses_cv = Strategy::control_variate != cv_order::none;
 
   ray_estimator(const cache_type& cache, const ray_cv_config& config = {})
@@ -117,11 +116,13 @@ class ray_estimator {
   // and its exact integral, then s = policy(segment) and the continuations' forced points.
   // u.x decides the roulette / splitting count, u.y the stratified positions. d is unit.
   // With config.phase_aware, a knot's value is the phase-weighted leaf integral
-  // (4π/N)·Σ_k c_k·Φ(-d, ω_k) instead of the leaf mean (ω_o = -d at every point of the ray).
+  // (4π/N)·Σ_k c_k·Φ(-d, ω_k) instead of the leaf mean (ω_o = -d at every point of the ray),
+  // and `table` (the caller's scratch, for the continuations' distributions too) receives Φ at
+  // the cell centres of the first tabulated leaf's shape.
   template <typename Policy, typename Phase = isotropic_phase>
   segment begin(const glm::vec3& o, const glm::vec3& d, float t0, const medium_piece* pieces,
                 std::uint32_t count, Policy&& policy, const glm::vec2& u,
-                const Phase& phase = Phase{}) const {
+                const Phase& phase = Phase{}, lobe_table* table = nullptr) const {
     segment seg;
     seg.direction = d;
     // T and W = Σ α_i (E_{i-1} - E_i), E = e^{-τ}
@@ -157,9 +158,15 @@ class ray_estimator {
               seg.knot[k] = seg.knot[k - 1];
             } else {
               const leaf_view<Spectrum> l = snap.view(node);
-              if (!filled) inscatter_.fill(seg.phase, l.shape(), phase, -d);
+              if (!filled && table) table->fill(inscatter_.centres(), l.shape(), phase, -d);
               filled = true;
-              inscatter_.phase_integral(l, phase, -d, seg.knot[k], &seg.phase);
+              if (const glm::vec3* c = inscatter_.centres().find(l.shape())) {
+                seg.knot[k] = table && table->fits(l.shape())
+                                  ? cell_constant_integral(
+                                        l, [&](std::uint32_t i) { return table->value[i]; })
+                                  : cell_constant_integral(
+                                        l, [&](std::uint32_t i) { return phase.eval(-d, c[i]); });
+              }
             }
             last_node = node;
           }
@@ -180,9 +187,9 @@ class ray_estimator {
       seg.predicted_m2 = info.residual_m2;
       seg.young = info.residual_count;
       // phase-aware is1_cv0: Φ at the middle leaf's cell centres, for the continuations'
-      // product sampling (vertex_view)
-      if (config_.phase_aware && snap.is_leaf(node))
-        inscatter_.fill(seg.phase, snap.view(node).shape(), phase, -d);
+      // product sampling (vertex_distribution)
+      if (config_.phase_aware && table && snap.is_leaf(node))
+        table->fill(inscatter_.centres(), snap.view(node).shape(), phase, -d);
     }
     // the continuations: s from the policy, then n and the stratified forced points
     // (an s ≤ 0 or NaN would drop the residual, a bias: such a policy falls back to s = W)
@@ -211,45 +218,49 @@ class ray_estimator {
   // A homogeneous segment [t0, t1].
   template <typename Policy, typename Phase = isotropic_phase>
   segment begin(const glm::vec3& o, const glm::vec3& d, float t0, float t1, float sigma_t,
-                float albedo, Policy&& policy, const glm::vec2& u,
-                const Phase& phase = Phase{}) const {
+                float albedo, Policy&& policy, const glm::vec2& u, const Phase& phase = Phase{},
+                lobe_table* table = nullptr) const {
     const medium_piece piece{t1, sigma_t, albedo};
-    return begin(o, d, t0, &piece, 1, std::forward<Policy>(policy), u, phase);
+    return begin(o, d, t0, &piece, 1, std::forward<Policy>(policy), u, phase, table);
   }
 
   // Phase 2, per continuation j < seg.continuations: the in-scatter sample at x_j (u: the
-  // direction's three numbers, vertex_view::sample).
+  // direction's three numbers, vertex_distribution::sample). `table`: begin()'s.
   template <typename Phase>
-  continuation scatter(const segment& seg, std::uint32_t j, const Phase& phase,
-                       const glm::vec3& u) const {
+  continuation scatter(const segment& seg, std::uint32_t j, const Phase& phase, const glm::vec3& u,
+                       lobe_table* table = nullptr) const {
     assert(j < seg.continuations);
     if constexpr (!Strategy::uses_cache) {
+      (void)table;
       return {inscatter_.begin(seg.position[j], -seg.direction, phase, u), seg.g_prime[j],
               seg.continuation_weight()};
     } else {
-      return scatter(seg, j, view(seg, j, phase), u);
+      return scatter(seg, j, distribution(seg, j, phase, table), u);
     }
   }
   // The same in two steps (strategies with a cache): the vertex at x_j, located once, whose
   // pdf(ω) a renderer can also weight a light sample with (MIS), then the sample from it.
+  // Phase-aware: the product form from `table`, refilled if it holds another shape or ω_o.
   template <typename Phase>
-  vertex_view<Strategy, Spectrum, Phase> view(const segment& seg, std::uint32_t j,
-                                              const Phase& phase) const {
+  distribution_type<Phase> distribution(const segment& seg, std::uint32_t j, const Phase& phase,
+                                        lobe_table* table = nullptr) const {
     assert(j < seg.continuations);
     // immediate learning may have refined the leaf since begin(): then locate again
     const auto& snap = cache_->snapshot();
     const std::uint32_t n = snap.is_leaf(seg.leaf[j]) ? seg.leaf[j] : snap.locate(seg.position[j]);
-    // phase-aware is1: the product with the segment's Φ table where the leaf has its shape
-    return {snap.view(n), phase, -seg.direction, inscatter_.defensive(), &seg.phase};
+    const leaf_view<Spectrum> l = snap.view(n);
+    const glm::vec3 wo = -seg.direction;
+    if (table && inscatter_.phase_aware() && !table->fits(l.shape(), wo))
+      table->fill(inscatter_.centres(), l.shape(), phase, wo);
+    return {l, phase, wo, inscatter_.defensive(), inscatter_.phase_aware() ? table : nullptr};
   }
   template <typename Phase>
-  vertex_view<Strategy, Spectrum, Phase> view(const segment&, std::uint32_t,
-                                              const Phase&&) const = delete;  // dangles
+  distribution_type<Phase> distribution(const segment&, std::uint32_t, const Phase&&,
+                                        lobe_table* = nullptr) const = delete;  // dangles
   template <typename Phase>
-  continuation scatter(const segment& seg, std::uint32_t j,
-                       const vertex_view<Strategy, Spectrum, Phase>& v, const glm::vec3& u) const {
-    return {inscatter_.begin(seg.position[j], v, u, &seg.phase), seg.g_prime[j],
-            seg.continuation_weight()};
+  continuation scatter(const segment& seg, std::uint32_t j, const distribution_type<Phase>& d,
+                       const glm::vec3& u) const {
+    return {inscatter_.begin(seg.position[j], d, u), seg.g_prime[j], seg.continuation_weight()};
   }
 
   // Continuation j's share of the segment's estimate for the traced L, (W/s)(L̂_i - G'), and
@@ -261,12 +272,11 @@ class ray_estimator {
       rec.reject();
       return spectrum_traits<Spectrum>::zero();
     }
-    const Spectrum residual = inscatter_.value(c.scatter, L) - c.g_prime;
+    const Spectrum residual = c.scatter.value(L) - c.g_prime;
     if constexpr (Strategy::uses_cache) {
       const auto& s = c.scatter;
       rec.template record<Strategy::control_variate>(
-          vertex_record<Spectrum>{s.position, s.wi, L, s.g_radiance, s.leaf, s.shape, s.cell,
-                                  detail::mean_square(residual)});
+          cache_record<Spectrum>{s.position, s.wi, L, s.hint, detail::mean_square(residual)});
     }
     return scale(residual, c.factor);
   }

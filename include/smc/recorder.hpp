@@ -1,5 +1,6 @@
-// How records reach the cache. An estimator's finish() hands each record to a recorder:
-//   rec.template record<Order>(const vertex_record<Spectrum>&)   — a record to learn from;
+// How records reach the cache. An estimator's finish() hands each record to a recorder, and a
+// renderer may hand it records of its own (cache_record.hpp: any traced direction):
+//   rec.template record<Order>(const cache_record<Spectrum>&)    — a record to learn from;
 //   rec.reject()                                                 — a record refused (counted).
 // immediate_recorder is the paper's exact online behaviour: every record updates the cache at
 // once and may refine it. It is single-threaded: no query may run concurrently.
@@ -20,25 +21,11 @@
 #include <algorithm>
 #include <cassert>
 #include <cstdint>
+#include <limits>
 #include <thread>
 #include <vector>
 
 namespace smc {
-
-// Everything finish() knows about one record: where, which direction was traced, the radiance
-// it brought back, and the query's snapshot (leaf, shape, cell, g̃) so the record can skip the
-// lookups when the leaf has not changed since.
-template <typename Spectrum>
-struct vertex_record {
-  glm::vec3 position;
-  glm::vec3 direction;
-  Spectrum radiance;  // L
-  Spectrum control;   // g̃(ω) in use at query time (0 for cv0)
-  std::uint32_t leaf;
-  grid_shape shape;
-  std::uint32_t cell;
-  float residual2;  // mean over channels of the estimate's squared residual (splitting.hpp)
-};
 
 template <typename Spectrum = glm::vec3>
 class immediate_recorder {
@@ -46,9 +33,8 @@ class immediate_recorder {
   explicit immediate_recorder(radiance_cache<Spectrum>& cache) : cache_(&cache) {}
 
   template <cv_order Order>
-  void record(const vertex_record<Spectrum>& r) {
-    cache_->template record_hinted<Order>(r.leaf, r.shape, r.cell, r.position, r.direction,
-                                          r.radiance, r.control, r.residual2);
+  void record(const cache_record<Spectrum>& r) {
+    cache_->template record<Order>(r);
   }
   void reject() { cache_->count_rejected(); }
 
@@ -82,6 +68,12 @@ struct staged_record {
 template <typename Spectrum = glm::vec3>
 class alignas(64) staged_recorder {
  public:
+  // A record without a hint (a direction no distribution drew) takes its hint from `cache`
+  // (the stage's state, which the stage does not change); without a cache it is rejected and
+  // counted (unhinted()).
+  staged_recorder() = default;
+  explicit staged_recorder(const radiance_cache<Spectrum>& cache) : cache_(&cache) {}
+
   // Starts a path: its records are keyed (key, 0), (key, 1), ... in the order they arrive,
   // which for a fixed cache and fixed random numbers is the same on every run. Call it once
   // per path, before its first record, with a key unique within the stage (e.g. the pixel
@@ -94,13 +86,22 @@ class alignas(64) staged_recorder {
     begun_ = true;
   }
   template <cv_order Order>
-  void record(const vertex_record<Spectrum>& r) {
+  void record(const cache_record<Spectrum>& r) {
     if (!begun_) {
       ++rejected_;
       ++unkeyed_;
       return;
     }
-    buffer_.push_back({key_, next_++, r.leaf, r.cell, r.residual2, r.radiance, r.control});
+    if (!r.hint && !cache_) {
+      ++rejected_;
+      ++unhinted_;
+      return;
+    }
+    const std::optional<record_hint<Spectrum>> h =
+        r.hint ? r.hint : cache_->template hint<Order>(r.position, r.direction);
+    if (!h) return reject();  // a position or direction the cache would reject
+    buffer_.push_back({key_, next_++, h->leaf, h->cell, r.residual2 ? *r.residual2 : no_residual,
+                       r.radiance, h->control});
   }
   // Reserves room for n records (e.g. the previous stage's peak) so a stage allocates nothing.
   void reserve(std::size_t n) { buffer_.reserve(n); }
@@ -111,27 +112,25 @@ class alignas(64) staged_recorder {
   // latter alone.
   std::uint64_t rejected() const { return rejected_; }
   std::uint64_t unkeyed() const { return unkeyed_; }
+  std::uint64_t unhinted() const { return unhinted_; }
   std::size_t peak_records() const { return peak_; }
   // Empties the buffer, keeping its allocation for the next stage; ends the current path.
   void clear() {
     peak_ = std::max(peak_, buffer_.size());
     buffer_.clear();
-    rejected_ = unkeyed_ = 0;
+    rejected_ = unkeyed_ = unhinted_ = 0;
     begun_ = false;
   }
 
  private:
   std::vector<staged_record<Spectrum>> buffer_;
-  std::uint64_t key_ = 0, rejected_ = 0, unkeyed_ = 0;
+  // a record without a residual (NaN: the leaf's residual moment ignores it)
+  static constexpr float no_residual = std::numeric_limits<float>::quiet_NaN();
+  const radiance_cache<Spectrum>* cache_ = nullptr;
+  std::uint64_t key_ = 0, rejected_ = 0, unkeyed_ = 0, unhinted_ = 0;
   std::uint32_t next_ = 0;
   bool begun_ = false;
   std::size_t peak_ = 0;
-};
-
-// What one stage boundary did.
-struct stage_summary {
-  std::uint64_t records = 0, rejected = 0, stale = 0, leaves_touched = 0;
-  std::uint64_t unkeyed = 0;  // of the rejected: records made before their path's begin_path
 };
 
 // Runs f(i) for i in [0, n) on up to `threads` std::threads (the default executor of

@@ -2,6 +2,7 @@
 #pragma once
 
 #include "smc/bspline_grid.hpp"
+#include "smc/cache_record.hpp"
 #include "smc/direction.hpp"
 #include "smc/directional_cache.hpp"
 #include "smc/estimator.hpp"
@@ -10,6 +11,7 @@
 #include "smc/partial_sum_tree.hpp"
 #include "smc/phase.hpp"
 #include "smc/radiance_cache.hpp"
+#include "smc/radiance_cache_config.hpp"
 #include "smc/random.hpp"
 #include "smc/ray_estimator.hpp"
 #include "smc/recorder.hpp"
@@ -19,4 +21,4 @@
 #include "smc/splitting.hpp"
 #include "smc/strategy.hpp"
 #include "smc/surface_estimator.hpp"
-#include "smc/vertex_view.hpp"
+#include "smc/vertex_distribution.hpp"

@@ -15,7 +15,9 @@
 // queries (sample, pdf, control variate, G): splitting and MIS reuse it.
 //
 // The snapshot holds pointers into the cache's leaves; it is valid while the cache is not
-// refined, moved from or destroyed. radiance_cache rebuilds it whenever that happens.
+// refined, moved from or destroyed. radiance_cache rebuilds it whenever that happens. Its
+// epoch counts the changes (a rebuild, an immediate record): a leaf_view remembers the epoch
+// it was taken at, and current() says whether the state it reads is still the one it saw.
 #pragma once
 
 #include "smc/bspline_grid.hpp"
@@ -69,7 +71,13 @@ class leaf_view {
   using cache = directional_cache<Spectrum>;
   using sample_result = typename cache::sample_result;
 
-  explicit leaf_view(const leaf_header<Spectrum>& h) : h_(&h) {}
+  // epoch: the snapshot's change counter, or nullptr (a view that is always current)
+  explicit leaf_view(const leaf_header<Spectrum>& h, const std::uint64_t* epoch = nullptr)
+      : h_(&h), epoch_(epoch), seen_(epoch ? *epoch : 0) {}
+
+  // false once the cache has changed since the view was taken (docs/embedding.md, "Views
+  // and learning"): its values may then be another state's.
+  bool current() const { return !epoch_ || *epoch_ == seen_; }
 
   std::uint32_t node() const { return h_->node; }
   grid_shape shape() const { return h_->shape; }
@@ -112,6 +120,8 @@ class leaf_view {
 
  private:
   const leaf_header<Spectrum>* h_;
+  const std::uint64_t* epoch_;
+  std::uint64_t seen_;
 };
 
 // What a point query along a ray reads of node n, in one place.
@@ -134,6 +144,7 @@ class cache_snapshot {
   // the cache's memory budget can predict them.
   template <typename Tree>
   void rebuild(const Tree& tree) {
+    ++epoch_;
     bounds_ = tree.bounds();
     const auto& nodes = tree.nodes();
     child_.reserve(tree.node_capacity());
@@ -161,6 +172,7 @@ class cache_snapshot {
   template <typename Tree>
   void refresh_leaf(const Tree& tree, index n) {
     assert(!(child_[n] < leaf_bit));
+    ++epoch_;
     leaf_header<Spectrum>& h = leaf_[child_[n] & ~leaf_bit];
     h.refresh(tree.payload(n));
     node_[n] = summary(h);
@@ -204,7 +216,11 @@ class cache_snapshot {
     assert(is_leaf(leaf_node));
     return leaf_[child_[leaf_node] & ~leaf_bit];
   }
-  leaf_view<Spectrum> view(index leaf_node) const { return leaf_view<Spectrum>(header(leaf_node)); }
+  leaf_view<Spectrum> view(index leaf_node) const {
+    return leaf_view<Spectrum>(header(leaf_node), &epoch_);
+  }
+  // Counts every change of the arrays (rebuild, refresh_leaf).
+  std::uint64_t epoch() const { return epoch_; }
   leaf_view<Spectrum> view_at(const glm::vec3& x) const { return view(locate(x)); }
 
   std::size_t bytes() const {
@@ -282,6 +298,7 @@ class cache_snapshot {
   std::vector<index> grid_;
   std::uint32_t grid_depth_ = 0;
   glm::vec3 grid_cell_{1.0f}, grid_scale_{1.0f};
+  std::uint64_t epoch_ = 0;
 };
 
 }  // namespace smc

@@ -6,9 +6,9 @@
 //
 //   residual_splitting     s = k·W. k = 1 (residual_roulette, the default): survival
 //                          α(1 - T) on a homogeneous segment, continuation weight 1, blind
-//                          to what the cache knows; k > 1 splits (smc-render uses k = 5 on the
-//                          camera segment, whose stratified forced points then share one camera ray
-//                          and one control variate: docs/results.md, "Equal time").
+//                          to what the cache knows; k > 1 splits (e.g. on a camera segment,
+//                          whose stratified forced points then share one camera ray and one
+//                          control variate: docs/results.md, "The camera split across scenes").
 //   weight_window          s = k·W·f(β) for a segment of throughput β to the pixel: f = 1
 //                          inside [β_low, β_high], β/β_high above it (split: each continuation
 //                          leaves at β_high/k), β/β_low below it (roulette: survivors at β_low).

@@ -1,0 +1,252 @@
+// One cached vertex (§4.5, Fig. 2): the integral I = ∫ L(ω)·Φ(ω_o, ω) dω of the radiance L
+// arriving at x against a known lobe Φ (a phase function, or the Lambertian max(0, n·ω)/π of
+// a surface), and everything the cache contributes to its estimate G + (f - g)/p, f = L·Φ:
+//   p(ω): the strategy's density (sample/pdf, a sample_x / x_pdf pair: pdf(ω) is the density
+//         sample() draws ω with, for any ω, so next-event samples can be weighted against it);
+//   g(ω): the control variate of f (control), G = ∫ g exact (integral);
+//   L̃(ω): the cache's radiance of the strategy's order, what a record learns with
+//         (cached_radiance).
+// The form is fixed at construction (docs/method.md, "The vertex distribution"):
+//   lobe:    p = p_lobe, g = 0;
+//   cache:   p = (1 - ε)·p_cache + ε·p_lobe, g = L̃/4π, G = the leaf's mean (the paper's);
+//   product: given Φ_k = Φ(ω_o, ω_k) at the cell centres (a lobe_table for the leaf's shape),
+//            p_cache becomes p_k ∝ q_k·Φ_k and g = c_k·Φ_k, G = (4π/N)·Σ_k c_k·Φ_k: exact for
+//            any lobe, because every cell has solid angle 4π/N (docs/method.md, "Anisotropy").
+// is0 strategies sample p_lobe (ε = 1); cv0 strategies have g = G = 0.
+//
+// A distribution reads its leaf while it lives: it is valid until the cache next changes (an
+// immediate record, a stage boundary); debug builds assert that (leaf_view::current()). Any
+// number of directions can be drawn from one distribution (splitting).
+#pragma once
+
+#include "smc/cell_centres.hpp"
+#include "smc/phase.hpp"
+#include "smc/snapshot.hpp"
+#include "smc/strategy.hpp"
+
+#include <cassert>
+#include <cstdint>
+#include <limits>
+
+namespace smc {
+
+namespace detail {
+// u ∈ [lo, lo + width) mapped onto [0, 1).
+inline float remap(float u, float lo, float width) {
+  const float v = (u - lo) / width;
+  return v < one_minus_epsilon ? (v > 0.0f ? v : 0.0f) : one_minus_epsilon;
+}
+// ε clamped into [0, 1] (NaN → 0).
+inline float clamp_defensive(float e) { return e > 0.0f ? (e < 1.0f ? e : 1.0f) : 0.0f; }
+}  // namespace detail
+
+// The defensive mixture weight ε of is1 when none is given: it bounds every importance weight
+// Φ/p by 1/ε (docs/method.md, "Estimators").
+inline constexpr float default_defensive = 0.1f;
+// The least ε of the product form: the lobe alone covers the parts of cells whose centre has
+// a zero factor (a lobe with zeros, a surface's horizon).
+inline constexpr float min_product_defensive = 1e-3f;
+
+enum class vertex_form { lobe, cache, product };
+
+// Φ(ω_o, ω_k) at the cell centres of one shape for one lobe and ω_o: the caller's scratch,
+// filled once for many vertices of the same ω_o (a ray segment's knots and forced points).
+struct lobe_table {
+  static constexpr std::uint32_t capacity = 512;
+  grid_shape shape{0, 0};  // empty
+  glm::vec3 wo{0.0f};      // the ω_o it was filled for
+  float value[capacity];
+
+  bool fits(grid_shape g) const { return shape == g && g.cells() > 0; }
+  bool fits(grid_shape g, const glm::vec3& w) const { return fits(g) && wo == w; }
+  // Fills the table for shape g, or leaves it empty if g has no centres or is too large.
+  template <typename Lobe>
+  void fill(const cell_centre_table& centres, grid_shape g, const Lobe& lobe, const glm::vec3& w) {
+    const glm::vec3* c = centres.find(g);
+    shape = {0, 0};
+    if (!c || g.cells() > capacity) return;
+    for (std::uint32_t k = 0; k < g.cells(); ++k) value[k] = lobe.eval(w, c[k]);
+    shape = g;
+    wo = w;
+  }
+};
+
+// (4π/N)·Σ_k c_k·Φ_k over a leaf, Φ_k = phi(k): ∫ L̃·Φ for the cell-constant L̃ (the product
+// form's G, and a phase-aware ray knot's value).
+template <typename Spectrum, typename Phi>
+Spectrum cell_constant_integral(const leaf_view<Spectrum>& l, Phi&& phi) {
+  Spectrum sum = spectrum_traits<Spectrum>::zero();
+  const std::uint32_t N = l.shape().cells();
+  for (std::uint32_t k = 0; k < N; ++k) sum = sum + scale(l.coefficient(k), phi(k));
+  return scale(sum, four_pi / float(N));
+}
+
+template <typename Strategy, typename Spectrum, typename Lobe>
+class vertex_distribution {
+ public:
+  using spectrum = Spectrum;
+  static constexpr cv_order order = Strategy::control_variate;
+
+  // A trace direction and where it falls in the leaf's grid.
+  struct sample_result {
+    glm::vec3 direction;  // ω_i, unit
+    glm::vec2 st;         // its (s, t) in the leaf's grid
+    std::uint32_t cell;   // its cell
+    float pdf;            // p(ω_i) > 0
+  };
+
+  // The cache form (the lobe form for ε = 1 under cv0), or, with a table that fits the leaf's
+  // shape, the product form. The lobe and the table must outlive the distribution.
+  vertex_distribution(leaf_view<Spectrum> leaf, const Lobe& lobe, const glm::vec3& wo,
+                      float defensive, const lobe_table* table = nullptr)
+      : vertex_distribution(
+            leaf, lobe, wo, defensive,
+            table && table->fits(leaf.shape()) ? vertex_form::product : vertex_form::cache, table) {
+  }
+  // An explicit form (product: the table must fit the leaf's shape).
+  vertex_distribution(leaf_view<Spectrum> leaf, const Lobe& lobe, const glm::vec3& wo,
+                      float defensive, vertex_form form, const lobe_table* table)
+      : leaf_(leaf),
+        lobe_(&lobe),
+        wo_(safe_normalize(wo)),
+        form_(form),
+        eps_(Strategy::importance_sampling && form != vertex_form::lobe
+                 ? detail::clamp_defensive(defensive)
+                 : 1.0f),
+        G_(spectrum_traits<Spectrum>::zero()) {
+    assert(form != vertex_form::product || (table && table->fits(leaf_.shape())));
+    if (form_ == vertex_form::cache) {
+      if constexpr (order != cv_order::none) G_ = leaf_.mean();
+      return;
+    }
+    if (form_ != vertex_form::product) return;
+    table_ = table;
+    if constexpr (order != cv_order::none)
+      G_ = cell_constant_integral(leaf_, [this](std::uint32_t k) { return table_->value[k]; });
+    if (!(eps_ < 1.0f)) return;  // is0 (or ε = 1): p_lobe
+    if constexpr (Strategy::importance_sampling) {
+      double total = 0.0;
+      for (std::uint32_t k = 0; k < leaf_.shape().cells(); ++k) total += product_weight(k);
+      product_total_ = total;
+      // a cell whose centre has Φ = 0 gets no product samples, and Φ may be > 0 elsewhere in
+      // it; an empty product leaves the lobe alone
+      const bool empty = !(total > 0.0) || !(total < std::numeric_limits<double>::infinity());
+      eps_ = empty ? 1.0f : (eps_ > min_product_defensive ? eps_ : min_product_defensive);
+    }
+  }
+  vertex_distribution(leaf_view<Spectrum>, const Lobe&&, const glm::vec3&, float,
+                      const lobe_table* = nullptr) = delete;  // dangles
+  vertex_distribution(leaf_view<Spectrum>, const Lobe&&, const glm::vec3&, float, vertex_form,
+                      const lobe_table*) = delete;  // dangles
+
+  const leaf_view<Spectrum>& leaf() const { return leaf_; }
+  const Lobe& lobe() const { return *lobe_; }
+  const glm::vec3& wo() const { return wo_; }
+  vertex_form form() const { return form_; }
+  // ε of the mixture (1: the lobe alone).
+  float defensive() const { return eps_; }
+  // true: p_cache is the product q_k·Φ_k
+  bool product() const { return form_ == vertex_form::product && eps_ < 1.0f; }
+
+  // Φ(ω_o, ω).
+  float factor(const glm::vec3& w) const { return lobe_->eval(wo_, w); }
+
+  // G = ∫ g.
+  const Spectrum& integral() const { return G_; }
+  // g at a sample of this distribution, and at any direction.
+  Spectrum control(const sample_result& s) const {
+    assert(leaf_.current());
+    if constexpr (order == cv_order::none) {
+      return spectrum_traits<Spectrum>::zero();
+    } else if (form_ == vertex_form::product) {
+      return scale(leaf_.coefficient(s.cell), table_->value[s.cell]);
+    } else if (form_ == vertex_form::cache) {
+      return scale(cached_radiance(s.st), inv_four_pi);
+    } else {
+      return spectrum_traits<Spectrum>::zero();
+    }
+  }
+  Spectrum control(const glm::vec3& w) const {
+    const glm::vec2 st = direction_to_st(w);
+    return control(sample_result{w, st, cell_of(st, leaf_.shape()), 0.0f});
+  }
+  // L̃ of the strategy's order at (s, t) (0 for cv0): the value a record learns with.
+  Spectrum cached_radiance(const glm::vec2& st) const {
+    assert(leaf_.current());
+    return leaf_.template control_at<order>(st);
+  }
+
+  // Draws ω_i from u ∈ [0, 1)³: u.x chooses the mixture component and, for the cache, the
+  // cell; (u.y, u.z) the point inside the cell or the lobe's two numbers.
+  sample_result sample(const glm::vec3& u) const {
+    assert(leaf_.current());
+    const glm::vec2 uv{u.y, u.z};
+    if (eps_ < 1.0f && !(u.x < eps_)) {  // the cache component
+      const float ux = eps_ > 0.0f ? detail::remap(u.x, eps_, 1.0f - eps_) : u.x;
+      if (form_ == vertex_form::product) {
+        const std::uint32_t k = product_cell(ux);
+        const glm::vec2 st = sample_cell_st(k, leaf_.shape(), uv);
+        const glm::vec3 w = st_to_direction(st);
+        return {w, st, k, mixture(k, lobe_->pdf(wo_, w))};
+      }
+      const auto s = leaf_.sample({ux, u.y, u.z});
+      const float p =
+          eps_ > 0.0f ? (1.0f - eps_) * s.pdf + eps_ * lobe_->pdf(wo_, s.direction) : s.pdf;
+      return {s.direction, s.st, s.cell, p};
+    }
+    const phase_sample ps = lobe_->sample(wo_, uv);
+    const glm::vec2 st = direction_to_st(ps.direction);
+    const std::uint32_t cell = cell_of(st, leaf_.shape());
+    return {ps.direction, st, cell, mixture(cell, ps.pdf)};
+  }
+
+  // The density sample() draws ω with.
+  float pdf(const glm::vec3& w) const {
+    assert(leaf_.current());
+    return mixture(cell_of_direction(w, leaf_.shape()), lobe_->pdf(wo_, w));
+  }
+
+ private:
+  float mixture(std::uint32_t cell, float lobe_pdf) const {
+    if (!(eps_ < 1.0f)) return lobe_pdf;
+    const float cache_pdf =
+        form_ == vertex_form::product ? product_cell_pdf(cell) : leaf_.cell_pdf(cell);
+    return (1.0f - eps_) * cache_pdf + eps_ * lobe_pdf;
+  }
+  // q_k·Φ_k (q_k = 1 while the leaf samples uniformly).
+  double product_weight(std::uint32_t k) const {
+    const double q = leaf_.uniform() ? 1.0 : double(leaf_.pdf_coefficient(k));
+    const double phi = double(table_->value[k]);
+    return q > 0.0 && phi > 0.0 ? q * phi : 0.0;
+  }
+  // The cell of CDF value u: the first k whose running sum (in the constructor's order)
+  // exceeds u·Σ; never a cell of zero weight.
+  std::uint32_t product_cell(float u) const {
+    const double target = double(u) * product_total_;
+    double sum = 0.0;
+    std::uint32_t last = 0;
+    for (std::uint32_t k = 0; k < leaf_.shape().cells(); ++k) {
+      const double w = product_weight(k);
+      if (!(w > 0.0)) continue;
+      sum += w;
+      last = k;
+      if (target < sum) return k;
+    }
+    return last;  // u·Σ rounded up to Σ
+  }
+  // The product's density in cell k: (q_k·Φ_k / Σ)·N/4π.
+  float product_cell_pdf(std::uint32_t k) const {
+    return float(product_weight(k) / product_total_) * float(leaf_.shape().cells()) * inv_four_pi;
+  }
+
+  leaf_view<Spectrum> leaf_;
+  const Lobe* lobe_;
+  glm::vec3 wo_;
+  vertex_form form_;
+  float eps_;  // 1: the lobe alone
+  Spectrum G_;
+  const lobe_table* table_ = nullptr;
+  double product_total_ = 0.0;  // Σ_k q_k·Φ_k
+};
+
+}  // namespace smc
