@@ -95,7 +95,7 @@ void BM_radiance(benchmark::State& state) {
   const auto& in = shared_inputs();
   std::size_t i = 0;
   for (auto _ : state)
-    benchmark::DoNotOptimize(cache.template radiance<Order>(in.w[i++ & (kInputs - 1)]));
+    benchmark::DoNotOptimize(cache.template cached_radiance<Order>(in.w[i++ & (kInputs - 1)]));
 }
 
 template <cv_order Order>
@@ -120,7 +120,8 @@ void BM_sample_record(benchmark::State& state) {
     const std::size_t j = i++ & (kInputs - 1);
     const auto s = cache.sample(in.u[j]);
     const Spectrum G = cache.mean();
-    const Spectrum g = reuse_g ? cache.radiance_at(s.st) : cache.radiance(s.direction);
+    const Spectrum g =
+        reuse_g ? cache.cached_radiance_at(s.st) : cache.cached_radiance(s.direction);
     benchmark::DoNotOptimize(G);
     const Spectrum L = Spectrum(scalar_of<Spectrum>(in.L[j].x));
     if constexpr (reuse_g)

@@ -53,7 +53,7 @@ run_result run(std::uint64_t seed, int samples, double threshold, int max_refine
     // is1_cv2: G + (f - g) / p from one snapshot, then the record (Fig. 2).
     const auto s = cache.sample({rng.next_float(), rng.next_float(), rng.next_float()});
     const glm::vec3 G = cache.mean();
-    const glm::vec3 g = cache.radiance(s.direction) * smc::inv_four_pi;
+    const glm::vec3 g = cache.cached_radiance(s.direction) * smc::inv_four_pi;
     const glm::vec3 L = field(s.direction);
     const glm::vec3 est = G + (L * smc::inv_four_pi - g) / s.pdf;
     cache.record(s.direction, L);

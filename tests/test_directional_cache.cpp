@@ -267,7 +267,7 @@ TEST_CASE("record() is the running average of method.md section 4", "[directiona
   directional_cache<glm::vec3> c2({4, 2});
   c2.record<cv_order::linear>(w, glm::vec3(2.0f));
   const glm::vec3 w2 = st_to_direction({0.4f, 0.3f});
-  const glm::vec3 g = c2.radiance(w2);
+  const glm::vec3 g = c2.cached_radiance(w2);
   const std::uint32_t k2 = cell_of_direction(w2, c2.shape());
   const float q_before = c2.pdf_coefficient(k2);
   const std::uint32_t count_before = c2.counter(k2);
@@ -318,7 +318,7 @@ TEST_CASE("huge finite radiance does not overflow", "[directional_cache]") {
     const auto s = cache.sample({rng.next_float(), rng.next_float(), rng.next_float()});
     CHECK(s.pdf > 0.0f);
     CHECK(std::isfinite(s.pdf));
-    const glm::vec3 g = cache.radiance(s.direction);
+    const glm::vec3 g = cache.cached_radiance(s.direction);
     CHECK((std::isfinite(g.x) && std::isfinite(g.y) && std::isfinite(g.z)));
   }
 }

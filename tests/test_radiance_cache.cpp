@@ -255,7 +255,7 @@ TEST_CASE("moving a cache allocates nothing and keeps its snapshot valid", "[rad
     CHECK(v.mean() == leaf.mean());
     const glm::vec3 w = uniform_sphere(rng);
     CHECK(v.pdf(w) == leaf.pdf(w));
-    CHECK(v.control<cv_order::linear>(w) == leaf.radiance(w));
+    CHECK(v.cached_radiance<cv_order::linear>(w) == leaf.cached_radiance(w));
   }
   // and a copy rebuilds its own
   const radiance_cache<glm::vec3> copy = target;

@@ -125,12 +125,12 @@ TEMPLATE_TEST_CASE("ray estimates are unbiased for homogeneous and piecewise med
   for (const medium& m : {homogeneous(), pieces()}) {
     ray_cv_config knots;  // 4 knots
     ray_cv_config octree;
-    octree.control = ray_cv_config::control_kind::octree;
+    octree.g_prime = ray_cv_config::g_prime_kind::octree;
     ray_cv_config coarse = octree;
     coarse.level = 1;
     for (const ray_cv_config& rc : {knots, octree, coarse}) {
       INFO(TestType::name() << " pieces " << m.pieces.size() << " control "
-                            << (rc.control == ray_cv_config::control_kind::knots ? "knots"
+                            << (rc.g_prime == ray_cv_config::g_prime_kind::knots ? "knots"
                                                                                  : "octree")
                             << " level " << rc.level);
       CHECK_UNBIASED((run<TestType>(m, box, rc, residual_roulette{}, 40000, seed++)));
@@ -165,10 +165,10 @@ TEST_CASE("ray estimates are unbiased when the cache's bounds differ from the me
   const aabb smaller{glm::vec3(-0.5f), glm::vec3(0.5f)}, larger{glm::vec3(-3.0f), glm::vec3(3.0f)};
   std::uint64_t seed = 200;
   ray_cv_config octree;
-  octree.control = ray_cv_config::control_kind::octree;
+  octree.g_prime = ray_cv_config::g_prime_kind::octree;
   for (const aabb& b : {smaller, larger})
     for (const ray_cv_config& rc : {ray_cv_config{}, octree}) {
-      INFO("cache bounds " << b.upper.x << " control " << int(rc.control));
+      INFO("cache bounds " << b.upper.x << " control " << int(rc.g_prime));
       CHECK_UNBIASED((run<is1_cv2>(pieces(), b, rc, residual_roulette{}, 40000, seed++)));
     }
 }
@@ -231,7 +231,7 @@ TEST_CASE("a broken control variate integral is detected (the test can fail)", "
     const glm::vec3 d = glm::normalize(glm::vec3(1.0f, 0.2f, -0.1f));
     auto seg = est.begin(o, d, m.t0, m.pieces.data(), 1, residual_roulette{},
                          {rng.next_float(), rng.next_float()});
-    seg.control = seg.control * 1.03f;
+    seg.g_prime_integral = seg.g_prime_integral * 1.03f;
     glm::dvec3 v(seg.base(glm::vec3(0.3f, 0.5f, 0.7f)));
     for (std::uint32_t j = 0; j < seg.continuations; ++j) {
       const auto c =
@@ -271,7 +271,7 @@ TEST_CASE("continuations: stratified positions, fresh directions, one snapshot",
   std::vector<glm::vec3> dirs;
   for (std::uint32_t j = 0; j < seg.continuations; ++j) {
     const auto c = est.scatter(seg, j, iso, {rng.next_float(), rng.next_float(), rng.next_float()});
-    CHECK(c.factor == seg.continuation_weight());
+    CHECK(c.continuation_weight == seg.continuation_weight());
     CHECK(c.scatter.position == seg.position[j]);
     for (const auto& e : dirs) CHECK(glm::length(e - c.direction()) > 1e-4f);
     dirs.push_back(c.direction());

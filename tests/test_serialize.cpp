@@ -92,11 +92,12 @@ TEST_CASE("save then load gives identical stats and queries", "[serialize]") {
         glm::vec3(rng.next_float(), rng.next_float(), rng.next_float()) * 2.0f - 1.0f;
     const glm::vec3 u{rng.next_float(), rng.next_float(), rng.next_float()};
     const auto sa = ea.begin(x, {0, 0, 1}, iso, u), sb = eb.begin(x, {0, 0, 1}, iso, u);
-    same &=
-        sa.wi == sb.wi && sa.pdf == sb.pdf && sa.G == sb.G && sa.hint->control == sb.hint->control;
+    same &= sa.wi == sb.wi && sa.pdf == sb.pdf && sa.G == sb.G &&
+            sa.hint->cached_radiance == sb.hint->cached_radiance;
     const glm::vec3 w = st_to_direction({rng.next_float(), rng.next_float()});
     same &= cache.leaf(cache.leaf_at(x)).pdf(w) == back.leaf(back.leaf_at(x)).pdf(w);
-    same &= cache.leaf(cache.leaf_at(x)).radiance(w) == back.leaf(back.leaf_at(x)).radiance(w);
+    same &= cache.leaf(cache.leaf_at(x)).cached_radiance(w) ==
+            back.leaf(back.leaf_at(x)).cached_radiance(w);
   }
   CHECK(same);
   // and the loaded cache keeps learning like the original

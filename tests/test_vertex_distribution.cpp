@@ -64,7 +64,7 @@ void check_control_and_pdf(const D& d, pcg32& rng, int n) {
 }
 
 // The same tree and counters, and coefficients equal up to rounding: a hint-less record
-// evaluates L̃ at the (s, t) of its direction, the hinted one at the (s, t) it was drawn at
+// evaluates g̃ at the (s, t) of its direction, the hinted one at the (s, t) it was drawn at
 // (one st → ω → st round trip apart).
 bool close_caches(const radiance_cache<glm::vec3>& a, const radiance_cache<glm::vec3>& b) {
   if (a.stats().nodes != b.stats().nodes || a.stats().records != b.stats().records) return false;
@@ -102,7 +102,7 @@ TEST_CASE("each form's control variate integrates to its G, and pdf matches samp
   using D = vertex_distribution<is1_cv2, glm::vec3, henyey_greenstein>;
   using S = vertex_distribution<is1_cv2, glm::vec3, surface_lobe>;
 
-  SECTION("cache: the paper's g = L̃/4π, G = the leaf's mean") {
+  SECTION("cache: the paper's g = g̃/4π, G = the leaf's mean") {
     const D d(leaf, hg, wo, 0.2f);
     REQUIRE(d.form() == vertex_form::cache);
     CHECK(d.integral() == leaf.mean());

@@ -148,7 +148,7 @@ int main(int argc, char** argv) {
     for (int j = 0; j < h; ++j)
       for (int i = 0; i < w; ++i) {
         const glm::vec2 uv{(float(i) + 0.5f) / float(w), (float(j) + 0.5f) / float(h)};
-        g.at(i, j) = leaf.radiance_at(uv);
+        g.at(i, j) = leaf.cached_radiance_at(uv);
         g_max = std::max({g_max, g.at(i, j).x, g.at(i, j).y, g.at(i, j).z});
         const float v = leaf.pdf(smc::st_to_direction(uv)) * smc::four_pi;
         p.at(i, j) = glm::vec3(v);

@@ -243,8 +243,8 @@ class integrator {
     c.defensive = s.defensive;
     c.phase_aware = s.phase_aware.value_or(false);
     const int knots = deep && s.deep_knots > 0 ? s.deep_knots : s.knots;
-    c.control = knots > 0 ? smc::ray_cv_config::control_kind::knots
-                          : smc::ray_cv_config::control_kind::octree;
+    c.g_prime = knots > 0 ? smc::ray_cv_config::g_prime_kind::knots
+                          : smc::ray_cv_config::g_prime_kind::octree;
     if (knots > 0) c.knots = std::uint32_t(knots);
     c.level = s.ray_cv_level < 0 ? ~std::uint32_t(0) : std::uint32_t(s.ray_cv_level);
     return c;
@@ -681,7 +681,7 @@ class integrator {
       note(st, c.scatter);
       const glm::vec3 L = below({c.position(), c.direction()}, rng, rec, st, bounce + 1,
                                 beta * c.weight(), guide, c.scatter.pdf);
-      result += est.finish(c, L, rec) + direct * c.factor;
+      result += est.finish(c, L, rec) + direct * c.continuation_weight;
     }
     return result;
   }

@@ -12,14 +12,14 @@
 namespace smc {
 
 // What a query already knew about the record's place: the leaf (by octree node) and its shape
-// then, ω's cell in it, and L̃(ω) of the strategy's order. The cache applies a hinted record
+// then, ω's cell in it, and g̃(ω) of the strategy's order. The cache applies a hinted record
 // without a lookup if the leaf has not changed shape since; otherwise it looks x up again.
 template <typename Spectrum>
 struct record_hint {
   std::uint32_t leaf;
   grid_shape shape;
   std::uint32_t cell;
-  Spectrum control;  // L̃(ω) at query time (0 for cv0)
+  Spectrum cached_radiance;  // g̃(ω) at query time (0 for cv0)
 };
 
 template <typename Spectrum>

@@ -4,7 +4,7 @@
 //   c_k : a spectrum coefficient of the B-spline control variate g̃ (bspline_grid),
 //   q_k : a scalar PDF coefficient ≥ 0, a leaf of a partial_sum_tree,
 //   C_k : a record counter.
-// Queries: sample(u) → (ω, pdf), pdf(ω), radiance(ω) = g̃(ω), mean() = G.
+// Queries: sample(u) → (ω, pdf), pdf(ω), cached_radiance(ω) = g̃(ω), mean() = G.
 // The leaf also learns the second moment of its estimators' residuals (record_residual), which
 // roulette and splitting read (splitting.hpp).
 //
@@ -58,7 +58,7 @@ class directional_cache {
 
   struct sample_result {
     glm::vec3 direction;  // unit trace direction ω_i
-    glm::vec2 st;         // its (s, t), for radiance_at() without a second atan2
+    glm::vec2 st;         // its (s, t), for cached_radiance_at() without a second atan2
     float pdf;            // density in solid angle, > 0
     std::uint32_t cell;   // cell the direction was drawn in
   };
@@ -128,12 +128,12 @@ class directional_cache {
 
   // g̃(ω) for the given control-variate order (default: the paper's order 1).
   template <cv_order Order = cv_order::linear>
-  Spectrum radiance(const glm::vec3& w) const {
-    return radiance_at<Order>(direction_to_st(w));
+  Spectrum cached_radiance(const glm::vec3& w) const {
+    return cached_radiance_at<Order>(direction_to_st(w));
   }
   // g̃ at (s, t), e.g. sample_result::st.
   template <cv_order Order = cv_order::linear>
-  Spectrum radiance_at(const glm::vec2& st) const {
+  Spectrum cached_radiance_at(const glm::vec2& st) const {
     return grid_.template evaluate<Order>(st);
   }
 

@@ -12,7 +12,7 @@
 //
 // Ray-marching step (eq. 8-9): over a step with k_t = e^{-σ_t Δ} and k_s = (1 - k_t)·α, one
 // sample of the virtual domain Ω_t ∪ Ω_s (measure 1 + 4π) estimates k_t·L_behind + k_s·L_i:
-//   G = k_t·L̃(ω_ray) + k_s·mean,   P(Ω_t) ∝ k_t·q(cell of ω_ray), P(Ω_s) ∝ k_s·Σq/N (§4.5).
+//   G = k_t·g̃(ω_ray) + k_s·mean,   P(Ω_t) ∝ k_t·q(cell of ω_ray), P(Ω_s) ∝ k_s·Σq/N (§4.5).
 //
 // Strategies (strategy.hpp): is0 samples the phase function, is1 the defensive mixture
 // (1 - ε)·p_cache + ε·p_phase (ε = default_defensive unless given). cv0 strategies that do not
@@ -127,7 +127,7 @@ auto sample_vertex(const glm::vec3& x, const Distribution& d, const glm::vec3& u
       d.factor(r.direction),
       d.integral(),
       d.control(r),
-      record_hint<Spectrum>{l.node(), l.shape(), r.cell, d.cached_radiance(r.st)}};
+      record_hint<Spectrum>{l.node(), l.shape(), r.cell, d.cached_radiance_at(r.st)}};
 }
 
 template <typename Strategy, typename Spectrum = glm::vec3>
@@ -143,7 +143,7 @@ class inscatter_estimator
 
   // phase_aware (beyond the paper; docs/method.md, "Anisotropy"): the product form of the
   // vertex distribution (vertex_distribution.hpp): the cell-constant g = c_k·Φ(ω_o, ω_k), exact
-  // for any phase function and close to f = L·Φ where the paper's g = L̃/4π ignores Φ, and is1
+  // for any phase function and close to f = L·Φ where the paper's g = g̃/4π ignores Φ, and is1
   // samples the product q_k·Φ_k. O(N) per vertex; leaves of more than max_cv_cells cells (at
   // most lobe_table::capacity) or of non-power-of-two shapes keep the cache form. Off for
   // is0_cv0 (no cache).
@@ -232,7 +232,7 @@ class inscatter_estimator
   cell_centre_table centres_;  // empty unless phase-aware
 };
 
-// The snapshot of one ray-marching step (eq. 9).
+// One ray-marching step's state after begin() (eq. 9).
 template <typename Spectrum>
 struct step_sample {
   bool scattered;      // true: Ω_s (trace ω_i); false: Ω_t (continue along the ray)
@@ -241,8 +241,8 @@ struct step_sample {
   float pdf;           // P(Ω_t), or the joint density of Ω_s at ω_i
   float factor;        // Φ(ω_o, ω_i) (scattered only)
   float k_t, k_s;
-  Spectrum G;                                 // k_t·L̃(ω_ray) + k_s·mean
-  std::optional<record_hint<Spectrum>> hint;  // the leaf state (its L̃ at the traced direction)
+  Spectrum G;                                 // k_t·g̃(ω_ray) + k_s·mean
+  std::optional<record_hint<Spectrum>> hint;  // the leaf state (its g̃ at the traced direction)
   const glm::vec3& direction() const { return wi; }
   // The factor f/p applies to the traced L: k_s·Φ/p or k_t/P(Ω_t).
   float weight() const { return (scattered ? k_s * factor : k_t) / pdf; }
@@ -282,7 +282,7 @@ class step_estimator
       const leaf_view<Spectrum>& c = v.leaf();
       const glm::vec2 st_ray = direction_to_st(dir);
       const std::uint32_t cell_ray = cell_of(st_ray, c.shape());
-      const Spectrum g_ray = v.cached_radiance(st_ray);
+      const Spectrum g_ray = v.cached_radiance_at(st_ray);
       const Spectrum G = scale(g_ray, k_t) + scale(v.integral(), k_s);
       // P(Ω_t) of the cache's choice: masses k_t·q(ω_ray) and k_s·Σq/N, i.e. in proportion
       // k_t·p_cache(ω_ray) : k_s/4π (§4.5)
@@ -311,14 +311,14 @@ class step_estimator
               k_t,
               k_s,
               G,
-              record_hint<Spectrum>{c.node(), c.shape(), d.cell, vs.cached_radiance(d.st)}};
+              record_hint<Spectrum>{c.node(), c.shape(), d.cell, vs.cached_radiance_at(d.st)}};
     }
   }
 
   // G + (f - g)/p over the virtual domain (finish = record + value, from the base).
   Spectrum value(const sample& s, const Spectrum& L) const {
     if (!is_finite(L)) return s.G;
-    const Spectrum g = s.hint ? s.hint->control : spectrum_traits<Spectrum>::zero();
+    const Spectrum g = s.hint ? s.hint->cached_radiance : spectrum_traits<Spectrum>::zero();
     const Spectrum v =
         s.G + (s.scattered
                    ? scale(Spectrum(scale(L, s.factor) - scale(g, inv_four_pi)), s.k_s / s.pdf)

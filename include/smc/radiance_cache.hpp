@@ -179,7 +179,7 @@ class radiance_cache {
 
   // Adds the record (x, ω, L) to the leaf at x (docs/method.md, "Directional cache"), then
   // refines that leaf if its criterion is met. With a hint whose leaf still has its shape, the
-  // record goes to the hinted cell with the hinted L̃, without a lookup; with a residual, that
+  // record goes to the hinted cell with the hinted g̃, without a lookup; with a residual, that
   // goes to the leaf's residual moment. Returns false if rejected (counted: non-finite L, bad
   // direction, NaN position).
   template <cv_order Order>
@@ -187,7 +187,7 @@ class radiance_cache {
     index n = r.hint ? r.hint->leaf : index(0);
     if (r.hint && n < tree_.node_count() && tree_.is_leaf(n) &&
         tree_.payload(n).shape() == r.hint->shape) {
-      if (!tree_.payload(n).record_in_cell(r.hint->cell, r.radiance, r.hint->control))
+      if (!tree_.payload(n).record_in_cell(r.hint->cell, r.radiance, r.hint->cached_radiance))
         return reject();
     } else {
       if (!finite_position(r.position)) return reject();
@@ -211,7 +211,7 @@ class radiance_cache {
     const leaf_view<Spectrum> l = view(x);
     const glm::vec2 st = direction_to_st(w);
     return record_hint<Spectrum>{l.node(), l.shape(), cell_of(st, l.shape()),
-                                 l.template control_at<Order>(st)};
+                                 l.template cached_radiance_at<Order>(st)};
   }
 
   // Counts a record refused before it reached the cache (e.g. a non-finite L in finish()).

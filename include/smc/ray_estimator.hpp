@@ -14,7 +14,7 @@
 // Unbiased for any s > 0 chosen before the traces (the SplittingPolicy; splitting.hpp learns it
 // from the cache) and any G' fixed before them.
 //
-// G' (ray_cv_config::control):
+// G' (ray_cv_config::g_prime):
 //   knots (default): linear in u through the leaf means at u_k = (k + ½)/K and constant beyond
 //     the outer knots; ∫_0^1 G' du is exactly the mean of the K knot values. Costs K point
 //     lookups, and is continuous along the ray (method.md, "Ray control variate").
@@ -42,8 +42,8 @@ struct medium_piece {
 };
 
 struct ray_cv_config {
-  enum class control_kind { knots, octree };
-  control_kind control = control_kind::knots;
+  enum class g_prime_kind { knots, octree };
+  g_prime_kind g_prime = g_prime_kind::knots;
   std::uint32_t knots = 4;                  // K, 1 … max_knots
   std::uint32_t level = ~std::uint32_t(0);  // the octree level G' reads (default: the leaves)
   float defensive = default_defensive;      // ε of the in-scatter estimates (is1)
@@ -60,7 +60,7 @@ struct ray_segment {
   glm::vec3 direction{0.0f, 0.0f, 1.0f};  // the ray's (unit); ω_o = -direction at every x_j
   float transmittance = 1.0f;             // T: the weight of the radiance behind the segment
   float weight = 0.0f;                    // W = ∫ α e^{-τ} dτ: the in-scattering's
-  Spectrum control = spectrum_traits<Spectrum>::zero();  // W·∫_0^1 G' du, exact
+  Spectrum g_prime_integral = spectrum_traits<Spectrum>::zero();  // W·∫_0^1 G' du, exact
   float predicted_m2 = 0.0f;        // mean of the leaves' learned residual moment along the segment
   std::uint32_t young = 0;          // residual count of the least-informed of those leaves
   float splitting = 0.0f;           // s, clamped into [0, max_continuations]
@@ -74,7 +74,9 @@ struct ray_segment {
   Spectrum g_prime[max_continuations];    // G'(u_j)
 
   // The segment's estimate without its continuations: T·L_behind + W·∫G'.
-  Spectrum base(const Spectrum& behind) const { return scale(behind, transmittance) + control; }
+  Spectrum base(const Spectrum& behind) const {
+    return scale(behind, transmittance) + g_prime_integral;
+  }
   // The factor W/s of each continuation's residual.
   float continuation_weight() const { return splitting > 0.0f ? weight / splitting : 0.0f; }
 };
@@ -83,13 +85,15 @@ struct ray_segment {
 template <typename Spectrum>
 struct ray_continuation {
   vertex_sample<Spectrum> scatter;
-  Spectrum g_prime;  // G'(u_j)
-  float factor;      // W/s
+  Spectrum g_prime;           // G'(u_j)
+  float continuation_weight;  // W/s
   const glm::vec3& position() const { return scatter.position; }
   const glm::vec3& direction() const { return scatter.wi; }
-  // finish() is affine in L: factor·(L̂_i - G') = offset() + weight()·L.
-  Spectrum offset() const { return scale(Spectrum(scatter.offset() - g_prime), factor); }
-  float weight() const { return factor * scatter.weight(); }
+  // finish() is affine in L: (W/s)·(L̂_i - G') = offset() + weight()·L.
+  Spectrum offset() const {
+    return scale(Spectrum(scatter.offset() - g_prime), continuation_weight);
+  }
+  float weight() const { return continuation_weight * scatter.weight(); }
 };
 
 template <typename Strategy, typename Spectrum = glm::vec3>
@@ -140,7 +144,7 @@ class ray_estimator {
     const auto& snap = cache_->snapshot();
     // G' and its integral
     if constexpr (uses_cv) {
-      if (config_.control == ray_cv_config::control_kind::knots) {
+      if (config_.g_prime == ray_cv_config::g_prime_kind::knots) {
         seg.knots = config_.knots;
         Spectrum sum = spectrum_traits<Spectrum>::zero();
         bool filled = false;
@@ -174,7 +178,7 @@ class ray_estimator {
           m2 += info.residual_m2;
           seg.young = info.residual_count < seg.young ? info.residual_count : seg.young;
         }
-        seg.control = scale(sum, seg.weight / float(seg.knots));
+        seg.g_prime_integral = scale(sum, seg.weight / float(seg.knots));
         seg.predicted_m2 = m2 / float(seg.knots);
       } else {
         octree_control(o, d, t0, pieces, count, seg);
@@ -210,7 +214,7 @@ class ray_estimator {
       cache_->count_if_outside(seg.position[j]);  // an in-scatter query there (knots are not)
       seg.leaf[j] = snap.locate(seg.position[j]);
       prefetch(&snap.header(seg.leaf[j]));  // scatter() reads it next
-      seg.g_prime[j] = control_at(seg, uj, seg.position[j], snap);
+      seg.g_prime[j] = g_prime_at(seg, uj, seg.position[j], snap);
     }
     return seg;
   }
@@ -278,7 +282,7 @@ class ray_estimator {
       rec.template record<Strategy::control_variate>(
           cache_record<Spectrum>{s.position, s.wi, L, s.hint, detail::mean_square(residual)});
     }
-    return scale(residual, c.factor);
+    return scale(residual, c.continuation_weight);
   }
 
  private:
@@ -333,11 +337,11 @@ class ray_estimator {
   };
 
   // G'(u) of the segment's control variate, at x = x(u).
-  Spectrum control_at(const segment& seg, float u, const glm::vec3& x,
+  Spectrum g_prime_at(const segment& seg, float u, const glm::vec3& x,
                       const cache_snapshot<Spectrum>& snap) const {
     if constexpr (!uses_cv) {
       return spectrum_traits<Spectrum>::zero();
-    } else if (config_.control == ray_cv_config::control_kind::knots) {
+    } else if (config_.g_prime == ray_cv_config::g_prime_kind::knots) {
       const float p = u * float(seg.knots) - 0.5f;  // knot k at p = k
       if (!(p > 0.0f)) return seg.knot[0];
       if (!(p < float(seg.knots - 1))) return seg.knot[seg.knots - 1];
@@ -381,7 +385,7 @@ class ray_estimator {
       E *= std::exp(-p.sigma_t * length(p, t_prev));
       t_prev = p.t_end;
     }
-    seg.control = sum;
+    seg.g_prime_integral = sum;
     seg.predicted_m2 = mass_sum > 0.0 ? float(m2 / mass_sum) : 0.0f;
     if (seg.young == ~std::uint32_t(0)) seg.young = 0;
   }

@@ -60,7 +60,7 @@ struct staged_record {
   std::uint32_t cell;
   float residual2;
   Spectrum radiance;
-  Spectrum control;
+  Spectrum cached_radiance;  // g̃(ω) of the query
 };
 
 // One per thread. Aligned to a cache line so that a vector of them (one per thread) does not
@@ -101,7 +101,7 @@ class alignas(64) staged_recorder {
         r.hint ? r.hint : cache_->template hint<Order>(r.position, r.direction);
     if (!h) return reject();  // a position or direction the cache would reject
     buffer_.push_back({key_, next_++, h->leaf, h->cell, r.residual2 ? *r.residual2 : no_residual,
-                       r.radiance, h->control});
+                       r.radiance, h->cached_radiance});
   }
   // Reserves room for n records (e.g. the previous stage's peak) so a stage allocates nothing.
   void reserve(std::size_t n) { buffer_.reserve(n); }
@@ -210,7 +210,8 @@ stage_summary merge_stage(radiance_cache<Spectrum>& cache,
     for (std::uint32_t i = begin; i < end; ++i) {
       if (i + ahead < end) cache.prefetch_record(sorted[i + ahead]->leaf, sorted[i + ahead]->cell);
       const auto& r = *sorted[i];
-      const apply res = cache.apply_to_leaf(r.leaf, r.cell, r.radiance, r.control, r.residual2);
+      const apply res =
+          cache.apply_to_leaf(r.leaf, r.cell, r.radiance, r.cached_radiance, r.residual2);
       c.accepted += res == apply::applied;
       c.rejected += res == apply::rejected;
       c.stale += res == apply::stale;

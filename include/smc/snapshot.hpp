@@ -89,13 +89,13 @@ class leaf_view {
 
   // g̃ at (s, t) or at a direction, of the given order (0 for cv_order::none).
   template <cv_order Order>
-  Spectrum control_at(const glm::vec2& st) const {
+  Spectrum cached_radiance_at(const glm::vec2& st) const {
     return bspline_grid<Spectrum>::template evaluate_raw<Order>(h_->coefficients, h_->shape,
                                                                 h_->polar0, h_->polar1, st);
   }
   template <cv_order Order>
-  Spectrum control(const glm::vec3& w) const {
-    return control_at<Order>(direction_to_st(w));
+  Spectrum cached_radiance(const glm::vec3& w) const {
+    return cached_radiance_at<Order>(direction_to_st(w));
   }
 
   // The coefficient c_k of cell k (the mean of its records: g̃ of order 0 there), k < cells.

@@ -12,7 +12,7 @@
 //   plain Monte Carlo (is0_cv0): the cosine alone.
 // estimate: L_r/ρ = G + (f - g)/p, f = L(ω)·max(0, n·ω)/π. A sample below the surface has
 // f = 0 and needs no trace (traced() false): its estimate is G - g/p. The record is (x, ω, L)
-// with the strategy's L̃(ω), as at a medium vertex.
+// with the strategy's g̃(ω), as at a medium vertex.
 #pragma once
 
 #include "smc/cell_centres.hpp"

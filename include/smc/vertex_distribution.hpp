@@ -4,11 +4,11 @@
 //   p(ω): the strategy's density (sample/pdf, a sample_x / x_pdf pair: pdf(ω) is the density
 //         sample() draws ω with, for any ω, so next-event samples can be weighted against it);
 //   g(ω): the control variate of f (control), G = ∫ g exact (integral);
-//   L̃(ω): the cache's radiance of the strategy's order, what a record learns with
-//         (cached_radiance).
+//   g̃(ω): the cache's radiance of the strategy's order, what a record learns with
+//         (cached_radiance_at).
 // The form is fixed at construction (docs/method.md, "The vertex distribution"):
 //   lobe:    p = p_lobe, g = 0;
-//   cache:   p = (1 - ε)·p_cache + ε·p_lobe, g = L̃/4π, G = the leaf's mean (the paper's);
+//   cache:   p = (1 - ε)·p_cache + ε·p_lobe, g = g̃/4π, G = the leaf's mean (the paper's);
 //   product: given Φ_k = Φ(ω_o, ω_k) at the cell centres (a lobe_table for the leaf's shape),
 //            p_cache becomes p_k ∝ q_k·Φ_k and g = c_k·Φ_k, G = (4π/N)·Σ_k c_k·Φ_k: exact for
 //            any lobe, because every cell has solid angle 4π/N (docs/method.md, "Anisotropy").
@@ -71,7 +71,7 @@ struct lobe_table {
   }
 };
 
-// (4π/N)·Σ_k c_k·Φ_k over a leaf, Φ_k = phi(k): ∫ L̃·Φ for the cell-constant L̃ (the product
+// (4π/N)·Σ_k c_k·Φ_k over a leaf, Φ_k = phi(k): ∫ g̃·Φ for the cell-constant g̃ (the product
 // form's G, and a phase-aware ray knot's value).
 template <typename Spectrum, typename Phi>
 Spectrum cell_constant_integral(const leaf_view<Spectrum>& l, Phi&& phi) {
@@ -161,7 +161,7 @@ class vertex_distribution {
     } else if (form_ == vertex_form::product) {
       return scale(leaf_.coefficient(s.cell), table_->value[s.cell]);
     } else if (form_ == vertex_form::cache) {
-      return scale(cached_radiance(s.st), inv_four_pi);
+      return scale(cached_radiance_at(s.st), inv_four_pi);
     } else {
       return spectrum_traits<Spectrum>::zero();
     }
@@ -170,10 +170,10 @@ class vertex_distribution {
     const glm::vec2 st = direction_to_st(w);
     return control(sample_result{w, st, cell_of(st, leaf_.shape()), 0.0f});
   }
-  // L̃ of the strategy's order at (s, t) (0 for cv0): the value a record learns with.
-  Spectrum cached_radiance(const glm::vec2& st) const {
+  // g̃ of the strategy's order at (s, t) (0 for cv0): the value a record learns with.
+  Spectrum cached_radiance_at(const glm::vec2& st) const {
     assert(leaf_.current());
-    return leaf_.template control_at<order>(st);
+    return leaf_.template cached_radiance_at<order>(st);
   }
 
   // Draws ω_i from u ∈ [0, 1)³: u.x chooses the mixture component and, for the cache, the
