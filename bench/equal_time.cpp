@@ -12,18 +12,17 @@
 //       --config "mc: strategy=mc estimator=free-flight" --config "is1_cv2: strategy=is1_cv2"
 //       --inset 40,60,24 --png figure4.png     (insets: x,y,size crops, magnified below)
 //
-// A configuration is "name: key=value ...", keys: strategy, estimator, knots, deep-knots,
-// level, step, defensive, threshold, max-depth, dir-depth, splitting (roulette|efficiency),
-// split (roulette: expected continuations per unit of W at the camera segment), s-max,
-// window-low, window-high (roulette: the weight window, in units of 1/split),
-// learning (staged|immediate), stage-spp, nee (0|1), surface-defensive, phase-aware
-// (0|1|auto: on iff g ≠ 0), deep (auto|ray-cv|free-flight: the estimator below the camera
-// segment), max-bounces, cache-bounces (0: auto).
+// A configuration is "name: key=value ...", the keys smc-render's options without the dashes
+// (settings.hpp; smc-equal-time --help lists them): strategy, estimator, deep-estimator, step,
+// knots, deep-knots, ray-cv-level, splitting, camera-split, window-low, window-high,
+// cache-bounces, max-bounces, s-max, defensive, surface-defensive, phase-aware (auto|0|1),
+// nee (0|1), threshold, max-depth, max-directional-depth, budget-mb, learning, stage-spp.
 // Unset keys keep smc-render's defaults.
 #include "image.hpp"
 #include "progress.hpp"
 #include "renderer.hpp"
 #include "scene_file.hpp"
+#include "settings.hpp"
 
 #include <CLI/CLI.hpp>
 
@@ -41,80 +40,20 @@ struct configuration {
   render::render_options options;
 };
 
-configuration parse(const std::string& text, const render::render_options& base) {
-  configuration c{text, base};
+// "name: key=value ..." over base, resolved for the scene.
+configuration parse(const std::string& text, const render::world& scene,
+                    const render::render_settings& base) {
+  configuration c{text, {}};
   std::string body = text;
   const auto colon = text.find(':');
   if (colon != std::string::npos) {
     c.name = text.substr(0, colon);
     body = text.substr(colon + 1);
   }
+  render::render_settings s = base;
   std::istringstream in(body);
-  std::string item;
-  auto& o = c.options;
-  while (in >> item) {
-    const auto eq = item.find('=');
-    if (eq == std::string::npos) throw std::invalid_argument("expected key=value: " + item);
-    const std::string k = item.substr(0, eq), v = item.substr(eq + 1);
-    if (k == "strategy")
-      o.strategy = v;
-    else if (k == "estimator") {
-      if (!render::parse_estimator(v, o.integrator.kind))
-        throw std::invalid_argument("unknown estimator " + v);
-    } else if (k == "knots")
-      o.integrator.knots = std::stoi(v);
-    else if (k == "deep-knots")
-      o.integrator.deep_knots = std::stoi(v);
-    else if (k == "level")
-      o.integrator.ray_cv_level = std::stoi(v);
-    else if (k == "step")
-      o.integrator.optical_step = std::stof(v);
-    else if (k == "defensive")
-      o.integrator.defensive = std::stof(v);
-    else if (k == "split") {
-      o.integrator.camera_split = std::stof(v);
-      if (!(o.integrator.camera_split > 0.0f)) throw std::invalid_argument("split must be > 0");
-    } else if (k == "splitting") {
-      if (v != "efficiency" && v != "roulette")
-        throw std::invalid_argument("splitting must be roulette or efficiency: " + v);
-      o.integrator.splitting =
-          v == "efficiency" ? render::splitting_kind::efficiency : render::splitting_kind::roulette;
-    } else if (k == "s-max") {
-      o.integrator.s_max = std::stof(v);
-      if (!(o.integrator.s_max > 0.0f)) throw std::invalid_argument("s-max must be > 0");
-    } else if (k == "window-low" || k == "window-high") {
-      (k == "window-low" ? o.integrator.window_low : o.integrator.window_high) = std::stof(v);
-    } else if (k == "threshold")
-      o.cache.threshold = std::stod(v);
-    else if (k == "max-depth")
-      o.cache.max_depth = std::uint32_t(std::stoul(v));
-    else if (k == "dir-depth")
-      o.cache.max_directional_depth = std::uint32_t(std::stoul(v));
-    else if (k == "learning")
-      o.learning =
-          v == "immediate" ? render::learning_mode::immediate : render::learning_mode::staged;
-    else if (k == "stage-spp")
-      o.stage_spp = std::stoi(v);
-    else if (k == "nee") {
-      if (v != "0" && v != "1") throw std::invalid_argument("nee must be 0 or 1: " + v);
-      o.integrator.nee = v == "1";
-    } else if (k == "phase-aware") {
-      if (v != "0" && v != "1" && v != "auto")
-        throw std::invalid_argument("phase-aware must be 0, 1 or auto: " + v);
-      o.integrator.phase_aware = v == "auto" ? std::nullopt : std::optional<bool>(v == "1");
-    } else if (k == "max-bounces") {
-      o.integrator.max_bounces = std::stoi(v);
-      if (o.integrator.max_bounces < 0) throw std::invalid_argument("max-bounces must be >= 0");
-    } else if (k == "cache-bounces") {
-      o.integrator.cache_bounces = std::stoi(v);  // the integrator refuses what it cannot do
-    } else if (k == "deep") {
-      if (!render::parse_deep(v, o.integrator.deep))
-        throw std::invalid_argument("unknown deep estimator " + v);
-    } else if (k == "surface-defensive")
-      o.integrator.surface_defensive = std::stof(v);
-    else
-      throw std::invalid_argument("unknown key " + k);
-  }
+  for (std::string item; in >> item;) render::apply_setting(s, item);
+  c.options = render::resolve(scene, s);
   return c;
 }
 
@@ -157,6 +96,8 @@ int main(int argc, char** argv) {
   app.add_option("--csv", csv_path, "one row per run");
   app.add_option("--png", png,
                  "the last run of each configuration side by side, its error x 25 below, 4x");
+  app.footer("configuration keys (smc-render's options, settings.hpp):\n" +
+             render::settings_summary());
   CLI11_PARSE(app, argc, argv);
 
   try {
@@ -167,11 +108,11 @@ int main(int argc, char** argv) {
                                                            : std::nullopt,
         anisotropy_opt->count() > 0 ? std::optional<float>(anisotropy) : std::nullopt);
     const render::reference ref = render::load_reference(reference);
-    render::render_options base;
-    base.width = base.height = width;
-    base.threads = threads;
+    render::render_settings base;
+    base.options.width = base.options.height = width;
+    base.options.threads = threads;
     std::vector<configuration> list;
-    for (const auto& c : configs) list.push_back(parse(c, base));
+    for (const auto& c : configs) list.push_back(parse(c, scene, base));
     std::vector<tally> t(list.size());
     std::vector<render::image> last(list.size());
     std::ofstream csv;

@@ -135,7 +135,7 @@ int main(int argc, char** argv) {
               opt.strategy = strategy;
               render::parse_estimator(est, opt.integrator.kind);
               opt.integrator.defensive = defensive;
-              opt.integrator.ray_cv_level = level;
+              if (level >= 0) opt.integrator.ray_cv_level = level;  // -1: the leaves
               opt.learning = learning == "staged" ? render::learning_mode::staged
                                                   : render::learning_mode::immediate;
               opt.stage_spp = stage_spp;

@@ -34,9 +34,10 @@ if(SMC_BUILD_EXAMPLES)
   add_test(NAME repository_hygiene COMMAND ${CMAKE_COMMAND} -DSOURCE_DIR=${PROJECT_SOURCE_DIR}
     -DRENDER=$<TARGET_FILE:smc-render> -DWORK_DIR=${CMAKE_CURRENT_BINARY_DIR}/hygiene
     -P ${CMAKE_CURRENT_SOURCE_DIR}/hygiene/check.cmake)
-  foreach(name test_render test_halfspace test_wavefront test_geometry test_medium)
+  foreach(name test_render test_halfspace test_wavefront test_geometry test_medium test_settings)
     add_executable(${name} ${name}.cpp)
     target_link_libraries(${name} PRIVATE smc_test_main smc_render_core smc_warnings)
     catch_discover_tests(${name} PROPERTIES TIMEOUT 300)
   endforeach()
+  target_link_libraries(test_settings PRIVATE CLI11::CLI11)  # settings.hpp's front ends
 endif()

@@ -499,7 +499,8 @@ TEST_CASE("ray-cv: free flight below the camera segment by default in a voxel me
 // vertex otherwise; an explicit limit that ray-cv segments or ray-march steps cannot keep is
 // refused.
 TEST_CASE("ray-cv: the cache on the camera segment only by default under free flight", "[render]") {
-  auto options = [](estimator_kind kind, std::optional<estimator_kind> deep, int bounces) {
+  auto options = [](estimator_kind kind, std::optional<estimator_kind> deep,
+                    std::optional<int> bounces) {
     render_options o = small("is1_cv2", kind, 3);
     o.integrator.deep = deep;
     o.integrator.cache_bounces = bounces;
@@ -512,7 +513,8 @@ TEST_CASE("ray-cv: the cache on the camera segment only by default under free fl
     return double(s.cache().stats().records) / double(s.stats().paths);
   };
   const world cloud = load_scene("cloud"), testbed;
-  const double camera_only = records_per_path(cloud, options(estimator_kind::ray_cv, {}, 0));
+  const double camera_only =
+      records_per_path(cloud, options(estimator_kind::ray_cv, {}, std::nullopt));
   const double everywhere = records_per_path(cloud, options(estimator_kind::ray_cv, {}, 1 << 20));
   INFO("records per path: default " << camera_only << ", every vertex " << everywhere);
   CHECK(camera_only > 0.5);
@@ -520,8 +522,8 @@ TEST_CASE("ray-cv: the cache on the camera segment only by default under free fl
   CHECK(everywhere > 1.5 * camera_only);
   // free flight: one cached vertex per path at most with a limit of 1
   CHECK(records_per_path(cloud, options(estimator_kind::free_flight, {}, 1)) <= 1.0);
-  CHECK(records_per_path(cloud, options(estimator_kind::free_flight, {}, 0)) > 1.5);
-  CHECK(records_per_path(testbed, options(estimator_kind::ray_cv, {}, 0)) > 1.5);
+  CHECK(records_per_path(cloud, options(estimator_kind::free_flight, {}, std::nullopt)) > 1.5);
+  CHECK(records_per_path(testbed, options(estimator_kind::ray_cv, {}, std::nullopt)) > 1.5);
   // the rule itself: 1 only under a ray-cv camera segment with free flight below
   using integ = render::integrator<smc::is1_cv2>;
   integrator_settings set;

@@ -108,17 +108,17 @@ struct integrator_settings {
   float optical_step = 0.3f;                 // ray-march step Δ·σ_t
   float defensive = smc::default_defensive;  // ε of the is1 mixture (1 - ε)·p_cache + ε·p_phase
   // ray-cv: G' through K knots along the ray (knots > 0), or (knots = 0) piecewise constant
-  // on the octree nodes; either reads the nodes at ray_cv_level (-1: the leaves)
+  // on the octree nodes; either reads the nodes at ray_cv_level (unset: the leaves)
   int knots = 4;
   int deep_knots = 0;  // knots of the segments below the camera's (0: the same as knots;
                        // unused when deep is free flight)
-  int ray_cv_level = -1;
+  std::optional<int> ray_cv_level;
   splitting_kind splitting = splitting_kind::roulette;
   // s = camera_split·W on the camera segment: its stratified forced points share the camera
-  // ray and its control variate. 0 (the default): 5 in a scene of medium alone, 2 with
+  // ray and its control variate. Unset (auto): 5 in a scene of medium alone, 2 with
   // surfaces, where every continuation costs surface vertices too (docs/results.md, "The
   // camera split across scenes": the best of 2, 3 and 5 measured on each of the four scenes)
-  float camera_split = 0.0f;
+  std::optional<float> camera_split;
   float s_min = 0.05f, s_max = 4.0f;  // efficiency: the clamp of s
   // roulette: the weight window on a segment's throughput β (smc::weight_window), in units of
   // 1/camera_split (the weight a camera-segment continuation starts with); 0 and ∞: no window
@@ -138,10 +138,10 @@ struct integrator_settings {
   std::optional<estimator_kind> deep;
   // free flight (and the surfaces it reaches): the cache is read and recorded at vertices of
   // fewer than this many scattering events before them, plain MC (phase or cosine sampling, no
-  // record) deeper. 0 (auto): 1 under a ray-cv camera segment with free flight below it (the
+  // record) deeper. Unset (auto): 1 under a ray-cv camera segment with free flight below it (the
   // cache on the camera segment only, its forced points and a surface it ends at: method.md,
   // "Heterogeneous media"), else no limit. Strategies without a cache ignore it
-  int cache_bounces = 0;
+  std::optional<int> cache_bounces;
   // cut paths after this many scattering events (a biased study: 1 is single scattering);
   // by default none (the recursion is bounded by kMaxRecursion instead, unbiased)
   int max_bounces = std::numeric_limits<int>::max();
@@ -166,7 +166,7 @@ class integrator {
   integrator(const world& scene, const cache_type& cache, const integrator_settings& s)
       : scene_(scene),
         cache_(cache),
-        settings_(with_phase_aware(scene, s)),
+        settings_(resolve(scene, s)),
         nee_(s.nee && scene.has_surfaces() && scene.surfaces->light_count() > 0),
         sun_(scene.has_sun()),
         voxels_(scene.density.get()),
@@ -176,22 +176,38 @@ class integrator {
         step_(cache, s.defensive),
         ray_(cache, ray_config(settings_)),
         deep_(cache, ray_config(settings_, true)),
-        bdpt_(scene, s.roulette_depth, s.max_bounces) {
-    if (!(settings_.camera_split > 0.0f)) settings_.camera_split = auto_camera_split(scene);
-    if (!settings_.deep) settings_.deep = auto_deep(scene, settings_.splitting);
-    if (*settings_.deep != estimator_kind::ray_cv && *settings_.deep != estimator_kind::free_flight)
+        bdpt_(scene, s.roulette_depth, s.max_bounces) {}
+
+  // The settings with every automatic choice resolved (camera split, deep estimator, cache
+  // bounces).
+  const integrator_settings& settings() const { return settings_; }
+
+  // s with every automatic choice made for the scene (phase-aware, camera split, deep
+  // estimator, cache bounces; ray_cv_level stays unset for the leaves) and its combinations
+  // checked: std::invalid_argument if this integrator cannot run them. Resolving resolved
+  // settings returns them unchanged.
+  static integrator_settings resolve(const world& scene, integrator_settings s) {
+    constexpr int no_limit = std::numeric_limits<int>::max();
+    if (!s.phase_aware) s.phase_aware = scene.anisotropy != 0.0f;
+    if (!s.camera_split) s.camera_split = auto_camera_split(scene);
+    if (!(*s.camera_split > 0.0f))
+      throw std::invalid_argument("the camera split must be > 0 (unset: auto)");
+    if (s.ray_cv_level && *s.ray_cv_level < 0)
+      throw std::invalid_argument("the ray-cv level must be >= 0 (unset: the leaves)");
+    if (!s.deep) s.deep = auto_deep(scene, s.splitting);
+    if (*s.deep != estimator_kind::ray_cv && *s.deep != estimator_kind::free_flight)
       throw std::invalid_argument("the deep estimator must be ray-cv or free-flight");
-    if (settings_.cache_bounces < 0)
-      throw std::invalid_argument("cache-bounces must be >= 0 (0: auto)");
-    if (settings_.cache_bounces > 0 &&
-        (settings_.kind == estimator_kind::ray_march ||
-         (settings_.kind == estimator_kind::ray_cv && *settings_.deep == estimator_kind::ray_cv)))
+    if (s.cache_bounces && *s.cache_bounces < 1)
+      throw std::invalid_argument("cache-bounces must be >= 1 (unset: auto)");
+    // no_limit is what auto gives the estimators that read the cache everywhere
+    if (s.cache_bounces && *s.cache_bounces != no_limit &&
+        (s.kind == estimator_kind::ray_march ||
+         (s.kind == estimator_kind::ray_cv && *s.deep == estimator_kind::ray_cv)))
       throw std::invalid_argument(
           "cache-bounces limits free-flight vertices only (ray-march steps and ray-cv segments "
           "read the cache)");
-    if (settings_.cache_bounces == 0) settings_.cache_bounces = auto_cache_bounces(settings_);
-    if (*settings_.deep == estimator_kind::free_flight &&
-        settings_.splitting == splitting_kind::efficiency)
+    if (!s.cache_bounces) s.cache_bounces = auto_cache_bounces(s);
+    if (*s.deep == estimator_kind::free_flight && s.splitting == splitting_kind::efficiency)
       throw std::invalid_argument(
           "efficiency splitting needs ray-cv below the camera segment (its costs are counted "
           "in segments)");
@@ -202,19 +218,10 @@ class integrator {
     if (s.kind == estimator_kind::bdpt && Strategy::uses_cache)
       throw std::invalid_argument(
           "bidirectional path tracing (bdpt) uses no cache: strategy mc only");
-  }
-
-  // The settings with every automatic choice resolved (camera split, deep estimator, cache
-  // bounces).
-  const integrator_settings& settings() const { return settings_; }
-
-  // s with phase_aware resolved: unset, on iff the medium is anisotropic.
-  static integrator_settings with_phase_aware(const world& scene, integrator_settings s) {
-    if (!s.phase_aware) s.phase_aware = scene.anisotropy != 0.0f;
     return s;
   }
 
-  // The camera split of camera_split = 0.
+  // The camera split when unset.
   static float auto_camera_split(const world& scene) { return scene.has_surfaces() ? 2.0f : 5.0f; }
   // The deep estimator when unset: free flight in a voxel medium and in an optically deep
   // homogeneous one (the box's shortest side more than kDeepMedium mean free paths: method.md,
@@ -245,7 +252,7 @@ class integrator {
     c.control = knots > 0 ? smc::ray_cv_config::control_kind::knots
                           : smc::ray_cv_config::control_kind::octree;
     if (knots > 0) c.knots = std::uint32_t(knots);
-    c.level = s.ray_cv_level < 0 ? ~std::uint32_t(0) : std::uint32_t(s.ray_cv_level);
+    c.level = s.ray_cv_level ? std::uint32_t(*s.ray_cv_level) : ~std::uint32_t(0);
     return c;
   }
 
@@ -628,16 +635,16 @@ class integrator {
     // efficiency: EARS below the camera segment; on it too unless camera_split fixes it
     const bool efficient = settings_.splitting == splitting_kind::efficiency &&
                            guide.variance > 0.0f &&
-                           !(bounce == 0 && settings_.camera_split != 1.0f);
+                           !(bounce == 0 && *settings_.camera_split != 1.0f);
     // s = camera_split·W on the camera segment; below it roulette on the residual (s = W)
     // within the weight window on β
     const auto seg =
         efficient
             ? begin(efficiency(beta, guide, bounce))
-            : begin(bounce == 0 ? smc::weight_window{1.0f, settings_.camera_split}
+            : begin(bounce == 0 ? smc::weight_window{1.0f, *settings_.camera_split}
                                 : smc::weight_window{
-                                      beta, 1.0f, settings_.window_low / settings_.camera_split,
-                                      settings_.window_high / settings_.camera_split});
+                                      beta, 1.0f, settings_.window_low / *settings_.camera_split,
+                                      settings_.window_high / *settings_.camera_split});
     // the radiance behind the segment, weighted T in the base: a surface bounce there is
     // traced with probability T·ρ_max (the T·L_end term stays unbiased, analog in T)
     const float T = seg.transmittance;
@@ -674,7 +681,7 @@ class integrator {
   // the cache (settings.cache_bounces, resolved in the constructor).
   // Never deeper than kMaxRecursion: below it a path goes on as plain free flight, a loop.
   bool cache_at(int bounce) const {
-    return bounce < settings_.cache_bounces && bounce < kMaxRecursion;
+    return bounce < *settings_.cache_bounces && bounce < kMaxRecursion;
   }
 
   // A ray below the path's first one, by settings.deep (resolved in the constructor).

@@ -1,0 +1,472 @@
+// The renderer's settings in one table: each entry's name (smc-render's --name, smc-equal-time's
+// name=value), the field it sets, its accepted values, its help text. Both front ends are
+// generated from it: add_options() makes CLI11 options, apply_setting() takes a key=value string.
+// resolve() makes every automatic choice for a scene and checks the combinations (the
+// integrator's rules: integrator::resolve).
+#pragma once
+
+#include "integrator.hpp"
+#include "renderer.hpp"
+#include "scene.hpp"
+
+#include <CLI/CLI.hpp>
+
+#include <smc/strategy.hpp>
+
+#include <cctype>
+#include <cerrno>
+#include <cmath>
+#include <cstdio>
+#include <cstdlib>
+#include <functional>
+#include <limits>
+#include <optional>
+#include <stdexcept>
+#include <string>
+#include <type_traits>
+#include <utility>
+#include <vector>
+
+namespace render {
+
+// What the table sets: the renderer's options, and the strategy, whose default depends on the
+// estimator.
+struct render_settings {
+  render_options options;  // options.strategy: the default strategy of the cached estimators
+  // unset (auto): mc under bdpt (it uses no cache), else options.strategy
+  std::optional<std::string> strategy;
+};
+
+// One entry of the table.
+struct setting {
+  enum class form {
+    value,      // --name VALUE
+    flag,       // --name (sets 1)
+    flag_pair,  // --name (sets 1) and --no-name (sets 0)
+  };
+  std::string name;
+  std::string values;  // what parse accepts, for help and errors: "[0, 8]", "a | b"
+  std::string help;
+  std::string type;  // CLI11's type column: FLOAT, INT, TEXT, ...
+  form kind = form::value;
+  std::string help_off;  // flag_pair: help of --no-name
+  // parses a value and sets the field (std::invalid_argument naming the key if refused)
+  std::function<void(render_settings&, const std::string&)> set;
+  // the field's value in set's syntax (the tests compare the two front ends with it)
+  std::function<std::string(const render_settings&)> get;
+  std::string example;  // a valid value other than the default (the tests set it)
+};
+
+namespace detail {
+
+template <typename T>
+using field_of = T& (*)(render_settings&);
+
+template <typename T>
+T& mut(const render_settings& s, field_of<T> f) {
+  return f(const_cast<render_settings&>(s));
+}
+
+// v as text, exact (round trips) or short (%g, for ranges in help and errors)
+template <typename T>
+std::string format_number(T v, bool exact = true) {
+  if (std::is_integral_v<T>) return std::to_string(v);
+  if (std::isinf(double(v))) return v > T(0) ? "inf" : "-inf";
+  char buf[40];
+  const char* format = !exact ? "%g" : std::is_same_v<T, float> ? "%.9g" : "%.17g";
+  std::snprintf(buf, sizeof buf, format, double(v));
+  return buf;
+}
+
+[[noreturn]] inline void refuse(const std::string& key, const std::string& value,
+                                const std::string& accepted) {
+  throw std::invalid_argument(key + ": '" + value + "' refused (accepted: " + accepted + ")");
+}
+
+// The whole of text as a T, or nothing.
+template <typename T>
+std::optional<T> parse_number(const std::string& text) {
+  if (text.empty() || std::isspace(static_cast<unsigned char>(text[0]))) return std::nullopt;
+  char* end = nullptr;
+  errno = 0;
+  T v{};
+  if constexpr (std::is_integral_v<T>) {
+    const long long x = std::strtoll(text.c_str(), &end, 10);
+    if (x < (long long)std::numeric_limits<T>::min() ||
+        x > (long long)std::numeric_limits<T>::max())
+      return std::nullopt;
+    v = T(x);
+  } else {
+    v = T(std::strtod(text.c_str(), &end));
+  }
+  if (errno == ERANGE || end != text.c_str() + text.size()) return std::nullopt;
+  return v;
+}
+
+template <typename T>
+std::string range_text(T lo, T hi, bool open_low) {
+  return std::string(open_low ? "(" : "[") + format_number(lo, false) + ", " +
+         format_number(hi, false) + "]";
+}
+
+template <typename T>
+constexpr const char* type_name() {
+  return std::is_integral_v<T> ? (std::is_unsigned_v<T> ? "UINT" : "INT") : "FLOAT";
+}
+
+template <typename T>
+T parse_in(const std::string& key, const std::string& v, T lo, T hi, bool open_low) {
+  const std::optional<T> x = parse_number<T>(v);
+  const bool low_ok = x && (open_low ? *x > lo : *x >= lo);
+  if (!x || !low_ok || !(*x <= hi)) refuse(key, v, range_text(lo, hi, open_low));
+  return *x;
+}
+
+// A number in [lo, hi] (open_low: (lo, hi]).
+template <typename T>
+setting number(const char* name, field_of<T> f, T lo, T hi, const char* help, const char* example,
+               bool open_low = false) {
+  setting e;
+  e.name = name;
+  e.values = range_text(lo, hi, open_low);
+  e.help = help;
+  e.type = std::string(type_name<T>()) + " in " + e.values;
+  e.example = example;
+  const std::string key = name;
+  e.set = [=](render_settings& s, const std::string& v) {
+    f(s) = parse_in(key, v, lo, hi, open_low);
+  };
+  e.get = [=](const render_settings& s) { return format_number(mut(s, f)); };
+  return e;
+}
+
+// A number in [lo, hi] (open_low: (lo, hi]) or auto (unset); legacy, the value that meant
+// auto before the field was optional, is also taken for auto.
+template <typename T>
+setting auto_number(const char* name, field_of<std::optional<T>> f, T lo, T hi, bool open_low,
+                    T legacy, const char* help, const char* example) {
+  setting e;
+  e.name = name;
+  e.values = "auto | " + range_text(lo, hi, open_low) + " (" + format_number(legacy) + ": auto)";
+  e.help = help;
+  e.type = std::string(type_name<T>()) + " in " + range_text(lo, hi, open_low) + ", " +
+           format_number(legacy) + " or auto";
+  e.example = example;
+  const std::string key = name;
+  const std::string accepted = e.values;
+  e.set = [=](render_settings& s, const std::string& v) {
+    const std::optional<T> x = v == "auto" ? std::optional<T>(legacy) : parse_number<T>(v);
+    const bool low_ok = x && (open_low ? *x > lo : *x >= lo);
+    if (x && *x == legacy)
+      f(s).reset();
+    else if (low_ok && *x <= hi)
+      f(s) = *x;
+    else
+      refuse(key, v, accepted);
+  };
+  e.get = [=](const render_settings& s) {
+    const std::optional<T>& x = mut(s, f);
+    return x ? format_number(*x) : std::string("auto");
+  };
+  return e;
+}
+
+// One of names, mapped to values by parse (false: refused) and back by name_of.
+template <typename T>
+setting choice(const char* name, field_of<T> f, std::vector<std::string> names,
+               std::function<bool(const std::string&, T&)> parse,
+               std::function<std::string(const T&)> name_of, const char* help,
+               const char* example) {
+  setting e;
+  e.name = name;
+  std::string list, braces;
+  for (const auto& n : names) {
+    list += (list.empty() ? "" : " | ") + n;
+    braces += (braces.empty() ? "" : ",") + n;
+  }
+  e.values = list;
+  e.help = help;
+  e.type = "TEXT:{" + braces + "}";
+  e.example = example;
+  const std::string key = name, accepted = list;
+  e.set = [=](render_settings& s, const std::string& v) {
+    bool listed = false;
+    for (const auto& n : names) listed = listed || n == v;
+    T x = f(s);
+    if (!listed || !parse(v, x)) refuse(key, v, accepted);
+    f(s) = x;
+  };
+  e.get = [=](const render_settings& s) { return name_of(mut(s, f)); };
+  return e;
+}
+
+// 0 | 1; as a CLI flag --name (and --no-name if help_off is given: unset is auto).
+inline setting flag(const char* name, field_of<bool> f, const char* help) {
+  setting e;
+  e.name = name;
+  e.values = "0 | 1";
+  e.help = help;
+  e.kind = setting::form::flag;
+  e.example = "1";
+  const std::string key = name;
+  e.set = [=](render_settings& s, const std::string& v) {
+    if (v != "0" && v != "1") refuse(key, v, "0 | 1");
+    f(s) = v == "1";
+  };
+  e.get = [=](const render_settings& s) { return std::string(mut(s, f) ? "1" : "0"); };
+  return e;
+}
+inline setting auto_flag(const char* name, field_of<std::optional<bool>> f, const char* help,
+                         const char* help_off) {
+  setting e;
+  e.name = name;
+  e.values = "auto | 0 | 1";
+  e.help = help;
+  e.kind = setting::form::flag_pair;
+  e.help_off = help_off;
+  e.example = "0";
+  const std::string key = name;
+  e.set = [=](render_settings& s, const std::string& v) {
+    if (v == "auto")
+      f(s).reset();
+    else if (v == "0" || v == "1")
+      f(s) = v == "1";
+    else
+      refuse(key, v, "auto | 0 | 1");
+  };
+  e.get = [=](const render_settings& s) {
+    const std::optional<bool>& x = mut(s, f);
+    return x ? std::string(*x ? "1" : "0") : std::string("auto");
+  };
+  return e;
+}
+
+}  // namespace detail
+
+// The table, in smc-render's --help order.
+inline const std::vector<setting>& settings_table() {
+  using namespace detail;
+  using S = render_settings;
+  static const std::vector<std::string> strategies{"mc",      "is0_cv0", "is0_cv1", "is0_cv2",
+                                                   "is1_cv0", "is1_cv1", "is1_cv2", "auto"};
+  static const std::vector<setting> table = {
+      choice<std::optional<std::string>>(
+          "strategy", [](S& s) -> std::optional<std::string>& { return s.strategy; }, strategies,
+          [](const std::string& v, std::optional<std::string>& x) {
+            x = v == "auto" ? std::nullopt : std::optional<std::string>(v);
+            return true;
+          },
+          [](const std::optional<std::string>& x) { return x ? *x : std::string("auto"); },
+          "mc (= is0_cv0) or is{0,1}_cv{0,1,2} (bdpt: mc, the default)", "is0_cv2"),
+      choice<estimator_kind>(
+          "estimator", [](S& s) -> estimator_kind& { return s.options.integrator.kind; },
+          {"free-flight", "ray-march", "ray-cv", "bdpt"}, parse_estimator,
+          [](const estimator_kind& k) { return std::string(estimator_name(k)); },
+          "free-flight | ray-march | ray-cv | bdpt (bidirectional, no cache)", "free-flight"),
+      choice<std::optional<estimator_kind>>(
+          "deep-estimator",
+          [](S& s) -> std::optional<estimator_kind>& { return s.options.integrator.deep; },
+          {"auto", "ray-cv", "free-flight"}, parse_deep,
+          [](const std::optional<estimator_kind>& k) {
+            return k ? std::string(estimator_name(*k)) : std::string("auto");
+          },
+          "ray-cv: the estimator below the camera segment, ray-cv | free-flight (default "
+          "auto: free-flight in a voxel medium, ray-cv otherwise)",
+          "ray-cv"),
+      number<float>(
+          "step", [](S& s) -> float& { return s.options.integrator.optical_step; }, 1e-3f, 10.0f,
+          "ray-march optical step", "0.5"),
+      number<int>(
+          "knots", [](S& s) -> int& { return s.options.integrator.knots; }, 0, 8,
+          "ray-cv: G' through this many knots along the ray (0: piecewise constant on the "
+          "octree nodes of --ray-cv-level)",
+          "2"),
+      number<int>(
+          "deep-knots", [](S& s) -> int& { return s.options.integrator.deep_knots; }, 0, 8,
+          "ray-cv: knots of the segments below the camera's (0: as --knots)", "3"),
+      auto_number<int>(
+          "ray-cv-level",
+          [](S& s) -> std::optional<int>& { return s.options.integrator.ray_cv_level; }, 0, 12,
+          false, -1, "ray-cv: the octree level G' reads (-1 or auto: the leaves)", "2"),
+      choice<splitting_kind>(
+          "splitting", [](S& s) -> splitting_kind& { return s.options.integrator.splitting; },
+          {"roulette", "efficiency"},
+          [](const std::string& v, splitting_kind& k) {
+            k = v == "efficiency" ? splitting_kind::efficiency : splitting_kind::roulette;
+            return true;
+          },
+          [](const splitting_kind& k) {
+            return std::string(k == splitting_kind::efficiency ? "efficiency" : "roulette");
+          },
+          "ray-cv continuations: roulette (s = W) | efficiency (EARS-style, from the "
+          "leaves' residual moments and each pixel's variance and cost)",
+          "efficiency"),
+      auto_number<float>(
+          "camera-split",
+          [](S& s) -> std::optional<float>& { return s.options.integrator.camera_split; }, 0.0f,
+          8.0f, true, 0.0f,
+          "roulette: s = this x W on the camera segment (splitting above 1/W; default "
+          "0 or auto: 5 in a medium alone, 2 with surfaces)",
+          "1"),
+      number<float>(
+          "window-low", [](S& s) -> float& { return s.options.integrator.window_low; }, 0.0f, 1e30f,
+          "roulette: below this throughput (x 1/camera split) a segment's continuations "
+          "are rouletted up to it (0: never)",
+          "0.25"),
+      number<float>(
+          "window-high", [](S& s) -> float& { return s.options.integrator.window_high; }, 1e-6f,
+          std::numeric_limits<float>::infinity(),
+          "roulette: above this throughput (x 1/camera split) a segment's continuations "
+          "are split down to it (inf: never)",
+          "inf"),
+      auto_number<int>(
+          "cache-bounces",
+          [](S& s) -> std::optional<int>& { return s.options.integrator.cache_bounces; }, 1,
+          1000000, false, 0,
+          "free flight: read and record the cache at vertices of fewer scattering events "
+          "before them, plain MC deeper (default 0 or auto: 1 under a ray-cv camera segment "
+          "with free flight below, else no limit)",
+          "2"),
+      number<int>(
+          "max-bounces", [](S& s) -> int& { return s.options.integrator.max_bounces; }, 0,
+          std::numeric_limits<int>::max(),
+          "cut paths after this many scattering events (1: single scattering; default: "
+          "no cut)",
+          "1"),
+      number<float>(
+          "s-max", [](S& s) -> float& { return s.options.integrator.s_max; }, 1e-3f, 8.0f,
+          "efficiency: the largest s", "2"),
+      number<float>(
+          "defensive", [](S& s) -> float& { return s.options.integrator.defensive; }, 0.0f, 1.0f,
+          "is1 mixture weight of phase sampling", "0.2"),
+      number<float>(
+          "surface-defensive",
+          [](S& s) -> float& { return s.options.integrator.surface_defensive; }, 0.0f, 1.0f,
+          "is1 mixture weight of cosine sampling at surface vertices", "0.5"),
+      auto_flag(
+          "phase-aware",
+          [](S& s) -> std::optional<bool>& { return s.options.integrator.phase_aware; },
+          "control variates c_k x phase(w_k) and is1 sampling of q_k x "
+          "phase(w_k) (default: on iff the medium is anisotropic)",
+          "the paper's control variate and sampling"),
+      flag(
+          "nee", [](S& s) -> bool& { return s.options.integrator.nee; },
+          "next-event estimation of the emitters (MIS, balance heuristic); free-flight and "
+          "ray-cv"),
+      number<double>(
+          "threshold", [](S& s) -> double& { return s.options.cache.threshold; }, 1.0, 1e12,
+          "refinement criterion T (mean record counter)", "256"),
+      number<std::uint32_t>(
+          "max-depth", [](S& s) -> std::uint32_t& { return s.options.cache.max_depth; }, 0u, 12u,
+          "octree depth bound", "8"),
+      number<std::uint32_t>(
+          "max-directional-depth",
+          [](S& s) -> std::uint32_t& { return s.options.cache.max_directional_depth; }, 0u, 12u,
+          "depth after which splits are spatial only (directional resolution capped at "
+          "2^(d+1) x 2^d)",
+          "12"),
+      [] {                        // the cache's byte budget, set in MiB
+        const double most = 1e9;  // MiB: keeps the byte count finite
+        setting e;
+        e.name = "budget-mb";
+        e.values = range_text(0.0, most, true);
+        e.help = "cache memory budget in MiB";
+        e.type = "FLOAT in " + e.values;
+        e.example = "64";
+        e.set = [most](S& s, const std::string& v) {
+          const double mb = parse_in("budget-mb", v, 0.0, most, true);
+          s.options.cache.memory_budget = std::size_t(mb * 1024.0 * 1024.0);
+        };
+        e.get = [](const S& s) {
+          return format_number(double(s.options.cache.memory_budget) / (1024.0 * 1024.0));
+        };
+        return e;
+      }(),
+      choice<learning_mode>(
+          "learning", [](S& s) -> learning_mode& { return s.options.learning; },
+          {"staged", "immediate"},
+          [](const std::string& v, learning_mode& m) {
+            m = v == "immediate" ? learning_mode::immediate : learning_mode::staged;
+            return true;
+          },
+          [](const learning_mode& m) {
+            return std::string(m == learning_mode::immediate ? "immediate" : "staged");
+          },
+          "staged (any thread count, reproducible) | immediate (paper-exact, 1 thread)",
+          "immediate"),
+      number<int>(
+          "stage-spp", [](S& s) -> int& { return s.options.stage_spp; }, 1, 1 << 20,
+          "passes per learning stage", "4"),
+  };
+  return table;
+}
+
+// The entry named name, or nullptr.
+inline const setting* find_setting(const std::string& name) {
+  for (const setting& e : settings_table())
+    if (e.name == name) return &e;
+  return nullptr;
+}
+
+// Every entry's name and accepted values, one per line (smc-equal-time's help).
+inline std::string settings_summary() {
+  std::string out;
+  for (const setting& e : settings_table()) out += "  " + e.name + "=" + e.values + "\n";
+  return out;
+}
+
+// Applies "key=value" (std::invalid_argument for an unknown key or an invalid value).
+inline void apply_setting(render_settings& s, const std::string& item) {
+  const auto eq = item.find('=');
+  if (eq == std::string::npos)
+    throw std::invalid_argument("expected key=value, got '" + item + "'");
+  const std::string key = item.substr(0, eq);
+  const setting* e = find_setting(key);
+  if (!e) {
+    std::string names;
+    for (const setting& x : settings_table()) names += (names.empty() ? "" : ", ") + x.name;
+    throw std::invalid_argument("unknown setting '" + key + "' (known: " + names + ")");
+  }
+  e->set(s, item.substr(eq + 1));
+}
+
+// Adds every entry as an option of app (--name VALUE, or flags) that sets s when parsed.
+inline void add_options(CLI::App& app, render_settings& s) {
+  for (const setting& e : settings_table()) {
+    const setting* p = &e;  // the table is static
+    auto set = [p, &s](const std::string& v) {
+      try {
+        p->set(s, v);
+      } catch (const std::invalid_argument& x) {
+        throw CLI::ValidationError("--" + std::string(x.what()));
+      }
+    };
+    if (e.kind == setting::form::value) {
+      app.add_option_function<std::string>("--" + e.name, set, e.help)->type_name(e.type);
+      continue;
+    }
+    auto* on = app.add_flag_callback(
+        "--" + e.name, [set] { set("1"); }, e.help);
+    if (e.kind == setting::form::flag_pair)
+      app.add_flag_callback(
+             "--no-" + e.name, [set] { set("0"); }, e.help_off)
+          ->excludes(on);
+  }
+}
+
+// The options with every automatic choice made for scene: the strategy (mc under bdpt) and
+// the integrator's (integrator::resolve); std::invalid_argument for a combination it refuses.
+inline render_options resolve(const world& scene, const render_settings& s) {
+  render_options o = s.options;
+  if (s.strategy)
+    o.strategy = *s.strategy;
+  else if (o.integrator.kind == estimator_kind::bdpt)
+    o.strategy = "mc";
+  const bool known = smc::dispatch_strategy(o.strategy.c_str(), [&](auto strategy) {
+    o.integrator = integrator<decltype(strategy)>::resolve(scene, o.integrator);
+  });
+  if (!known) throw std::invalid_argument("unknown strategy '" + o.strategy + "'");
+  return o;
+}
+
+}  // namespace render
