@@ -45,7 +45,7 @@ struct setting {
     flag_pair,  // --name (sets 1) and --no-name (sets 0)
   };
   std::string name;
-  std::string values;  // what parse accepts, for help and errors: "[0, 8]", "a | b"
+  std::string values;  // what set accepts, for help and errors: "[0, 8]", "a | b"
   std::string help;
   std::string type;  // CLI11's type column: FLOAT, INT, TEXT, ...
   form kind = form::value;
@@ -62,8 +62,9 @@ namespace detail {
 template <typename T>
 using field_of = T& (*)(render_settings&);
 
+// The field f of s, read only (the accessors take mutable settings).
 template <typename T>
-T& mut(const render_settings& s, field_of<T> f) {
+const T& read(const render_settings& s, field_of<T> f) {
   return f(const_cast<render_settings&>(s));
 }
 
@@ -136,7 +137,7 @@ setting number(const char* name, field_of<T> f, T lo, T hi, const char* help, co
   e.set = [=](render_settings& s, const std::string& v) {
     f(s) = parse_in(key, v, lo, hi, open_low);
   };
-  e.get = [=](const render_settings& s) { return format_number(mut(s, f)); };
+  e.get = [=](const render_settings& s) { return format_number(read(s, f)); };
   return e;
 }
 
@@ -165,7 +166,7 @@ setting auto_number(const char* name, field_of<std::optional<T>> f, T lo, T hi, 
       refuse(key, v, accepted);
   };
   e.get = [=](const render_settings& s) {
-    const std::optional<T>& x = mut(s, f);
+    const std::optional<T>& x = read(s, f);
     return x ? format_number(*x) : std::string("auto");
   };
   return e;
@@ -196,11 +197,11 @@ setting choice(const char* name, field_of<T> f, std::vector<std::string> names,
     if (!listed || !parse(v, x)) refuse(key, v, accepted);
     f(s) = x;
   };
-  e.get = [=](const render_settings& s) { return name_of(mut(s, f)); };
+  e.get = [=](const render_settings& s) { return name_of(read(s, f)); };
   return e;
 }
 
-// 0 | 1; as a CLI flag --name (and --no-name if help_off is given: unset is auto).
+// 0 | 1; on the command line the flag --name.
 inline setting flag(const char* name, field_of<bool> f, const char* help) {
   setting e;
   e.name = name;
@@ -213,9 +214,10 @@ inline setting flag(const char* name, field_of<bool> f, const char* help) {
     if (v != "0" && v != "1") refuse(key, v, "0 | 1");
     f(s) = v == "1";
   };
-  e.get = [=](const render_settings& s) { return std::string(mut(s, f) ? "1" : "0"); };
+  e.get = [=](const render_settings& s) { return std::string(read(s, f) ? "1" : "0"); };
   return e;
 }
+// auto | 0 | 1; on the command line the flags --name and --no-name (neither: auto).
 inline setting auto_flag(const char* name, field_of<std::optional<bool>> f, const char* help,
                          const char* help_off) {
   setting e;
@@ -235,7 +237,7 @@ inline setting auto_flag(const char* name, field_of<std::optional<bool>> f, cons
       refuse(key, v, "auto | 0 | 1");
   };
   e.get = [=](const render_settings& s) {
-    const std::optional<bool>& x = mut(s, f);
+    const std::optional<bool>& x = read(s, f);
     return x ? std::string(*x ? "1" : "0") : std::string("auto");
   };
   return e;
