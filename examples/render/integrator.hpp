@@ -118,7 +118,7 @@ struct integrator_settings {
   // s = camera_split·W on the camera segment: its stratified forced points share the camera
   // ray and its control variate. Unset (auto): 5 in a scene of medium alone, 2 with
   // surfaces, where every continuation costs surface vertices too (docs/results.md, "The
-  // camera split across scenes": the best of 2, 3 and 5 measured on each of the four scenes)
+  // camera split across scenes")
   std::optional<float> camera_split;
   float s_min = 0.05f, s_max = 4.0f;  // efficiency: the clamp of s
   // roulette: the weight window on a segment's throughput β (smc::weight_window), in units of
