@@ -18,6 +18,7 @@
 // weight 1.
 #pragma once
 
+#include "lighting.hpp"
 #include "scene.hpp"
 #include "tracing.hpp"
 
@@ -38,6 +39,7 @@ class bidirectional {
       : scene_(scene),
         phase_(scene.anisotropy),
         lights_(scene.has_surfaces() && scene.surfaces->light_count() > 0),
+        lighting_(scene, false),
         roulette_depth_(roulette_depth),
         max_bounces_(max_bounces) {}
 
@@ -226,14 +228,8 @@ class bidirectional {
     const vertex& v = z[std::size_t(t - 1)];
     const glm::vec3 w = scene_.sun.direction, wa = towards(v, z[std::size_t(t - 2)]);
     const float fv = f(v, wa, w) * cosine(v, w);
-    if (!(fv > 0.0f)) return glm::vec3(0.0f);
-    const ray shadow{v.p, w};
-    const float inf = std::numeric_limits<float>::infinity();
-    const glm::vec3 vis = scene_.visibility(shadow, inf);
-    if (!(max_component(vis) > 0.0f)) return glm::vec3(0.0f);
     const glm::vec3 rho = v.type == kind::surface ? v.reflectance : glm::vec3(1.0f);
-    return v.beta * rho * scene_.sun.radiance * vis *
-           (fv * render::transmittance(scene_, shadow, inf, rng));
+    return v.beta * rho * lighting_.sun(v.p, fv, rng);
   }
 
   // The estimate of technique (s, t), weighted by MIS.
@@ -323,6 +319,7 @@ class bidirectional {
   const world& scene_;
   medium_phase phase_;
   bool lights_;
+  lighting lighting_;  // the sun (the emitters are connected by the strategies)
   int roulette_depth_, max_bounces_;
 };
 

@@ -42,6 +42,8 @@
 #pragma once
 
 #include "bdpt.hpp"
+#include "lighting.hpp"
+#include "participating_medium.hpp"
 #include "scene.hpp"
 #include "tracing.hpp"
 
@@ -168,9 +170,8 @@ class integrator {
       : scene_(scene),
         cache_(cache),
         settings_(resolve(scene, s)),
-        nee_(s.nee && scene.has_surfaces() && scene.surfaces->light_count() > 0),
-        sun_(scene.has_sun()),
-        voxels_(scene.density.get()),
+        lights_(scene, s.nee),
+        medium_(scene.medium()),
         phase_(scene.anisotropy),
         inscatter_(cache, s.defensive, *settings_.phase_aware),
         surface_(cache, s.surface_defensive),
@@ -230,7 +231,7 @@ class integrator {
   static estimator_kind auto_deep(const world& scene, splitting_kind splitting) {
     const glm::vec3 size = scene.box.upper - scene.box.lower;
     const float shortest = std::min(size.x, std::min(size.y, size.z)) * scene.sigma_t;
-    const bool deep = scene.density || shortest > kDeepMedium;
+    const bool deep = !scene.medium().homogeneous() || shortest > kDeepMedium;
     return deep && splitting == splitting_kind::roulette ? estimator_kind::free_flight
                                                          : estimator_kind::ray_cv;
   }
@@ -284,12 +285,13 @@ class integrator {
   static float truncated_exp_sample(smc::pcg32& rng, float one_minus_t, float sigma) {
     return -std::log1p(-rng.next_float() * one_minus_t) / sigma;
   }
-  // The pieces of constant σ of the medium segment [e.t0, e.t1] (ray_estimator's input); one
-  // buffer per thread, reused (no allocation once it has grown): begin() only reads it.
+  // The pieces of constant σ of the medium segment [e.t0, e.t1] (ray_estimator's input; one
+  // piece in a homogeneous medium); one buffer per thread, reused (no allocation once it has
+  // grown): begin() only reads it.
   const std::vector<smc::medium_piece>& pieces(const ray& r, const extent& e) const {
     thread_local std::vector<smc::medium_piece> buffer;
     buffer.clear();
-    voxels_->for_each_run(r, e.t0, e.t1, [&](float, float b, float sigma) {
+    medium_.for_each_run(r, e.t0, e.t1, [&](float, float b, float sigma) {
       buffer.push_back({b, sigma, scene_.albedo});
     });
     return buffer;
@@ -299,24 +301,7 @@ class integrator {
     ++st.vertices;
     st.max_weight = std::max(st.max_weight, s.weight());
   }
-  float transmittance(const ray& r, float dist, smc::pcg32& rng) const {
-    return render::transmittance(scene_, r, dist, rng);
-  }
 
-  // The directional light at x for the lobe Φ(ω_o, ·): E·Φ(ω_o, ω_sun)·T toward it (a delta:
-  // only this technique finds it, no MIS).
-  template <typename Lobe>
-  glm::vec3 sun_event(const glm::vec3& x, const glm::vec3& wo, const Lobe& lobe,
-                      smc::pcg32& rng) const {
-    const glm::vec3& w = scene_.sun.direction;
-    const float f = lobe.eval(wo, w);
-    if (!(f > 0.0f)) return glm::vec3(0.0f);
-    const ray shadow{x, w};
-    const float inf = std::numeric_limits<float>::infinity();
-    const glm::vec3 vis = scene_.visibility(shadow, inf);
-    if (!(max_component(vis) > 0.0f)) return glm::vec3(0.0f);
-    return scene_.sun.radiance * vis * (f * transmittance(shadow, inf, rng));
-  }
   // A free-flight vertex's in-scatter sample from the cache, and its light samples weighted by
   // the distribution's pdf. Not inlined: its 2-KB lobe table then stays out of free_flight's
   // frame, which the recursion keeps once per bounce.
@@ -327,47 +312,9 @@ class integrator {
     smc::lobe_table table;  // phase-aware: Φ at the cell centres (the product form)
     const auto d = inscatter_.distribution(x, wo, phase_, table);
     const smc::vertex_sample<glm::vec3> s = inscatter_.begin(x, d, next3(rng));
-    direct = light_events(
+    direct = lights_.events(
         x, wo, phase_, [&](const glm::vec3& w) { return d.pdf(w); }, rng);
     return s;
-  }
-
-  // Every light sample of a vertex: the emitters' (with NEE) and the sun's (if any).
-  template <typename Lobe, typename TracePdf>
-  glm::vec3 light_events(const glm::vec3& x, const glm::vec3& wo, const Lobe& lobe,
-                         TracePdf&& trace_pdf, smc::pcg32& rng) const {
-    glm::vec3 L(0.0f);
-    if (nee_) L += next_event(x, wo, lobe, trace_pdf, rng);
-    if (sun_) L += sun_event(x, wo, lobe, rng);
-    return L;
-  }
-
-  // Next-event estimation at x for the lobe Φ(ω_o, ·) (a phase function or a cosine lobe):
-  // one point on the emitters, f·T·L_e/(p_light + p_trace) — the balance heuristic's share
-  // of the light technique; p_trace(ω) is the density the vertex traces ω with.
-  template <typename Lobe, typename TracePdf>
-  glm::vec3 next_event(const glm::vec3& x, const glm::vec3& wo, const Lobe& lobe,
-                       TracePdf&& trace_pdf, smc::pcg32& rng) const {
-    const light_sample ls = scene_.surfaces->sample_light(next3(rng));
-    const glm::vec3 d = ls.position - x;
-    const float dist2 = glm::dot(d, d), dist = std::sqrt(dist2);
-    if (!(dist > 0.0f)) return glm::vec3(0.0f);
-    const glm::vec3 w = d / dist;
-    const float cos_l = -glm::dot(ls.normal, w), f = lobe.eval(wo, w);
-    if (!(cos_l > 0.0f) || !(f > 0.0f)) return glm::vec3(0.0f);
-    const ray shadow{x, w};
-    const glm::vec3 vis = scene_.visibility(shadow, dist * (1.0f - 1e-4f));
-    if (!(max_component(vis) > 0.0f)) return glm::vec3(0.0f);
-    const float p_light = ls.pdf_area * dist2 / cos_l;
-    return ls.emission * vis * (f * transmittance(shadow, dist, rng) / (p_light + trace_pdf(w)));
-  }
-  // The tracing technique's balance weight for emission hit at the end of r, which a vertex
-  // traced with density trace_pdf (0: a camera ray, or no NEE: weight 1).
-  float emission_weight(const ray& r, const surface_hit& h, float trace_pdf) const {
-    if (!nee_ || !(trace_pdf > 0.0f) || h.light < 0) return 1.0f;
-    const float cos_l = std::abs(glm::dot(h.normal, r.d));
-    const float p_light = scene_.surfaces->light_pdf_area(h.light) * h.t * h.t / cos_l;
-    return p_light > 0.0f ? trace_pdf / (trace_pdf + p_light) : 1.0f;
   }
 
   // The diffuse vertex where r meets its surface: the point, the emission r sees there, the
@@ -384,7 +331,8 @@ class integrator {
     surface_point p;
     p.m = &scene_.surfaces->material_of(h.material);
     const float cos_o = -glm::dot(h.normal, r.d);
-    if (p.m->emits() && cos_o > 0.0f) p.emitted = p.m->emission * emission_weight(r, h, trace_pdf);
+    if (p.m->emits() && cos_o > 0.0f)
+      p.emitted = p.m->emission * lights_.emission_weight(r, h, trace_pdf);
     p.scatters = p.m->reflects() && bounce < settings_.max_bounces;
     p.n = cos_o > 0.0f ? h.normal : -h.normal;
     p.x = h.position + kSurfaceOffset * p.n;
@@ -413,7 +361,7 @@ class integrator {
     const smc::cosine_lobe lobe{p.n};
     const glm::vec3& rho = p.m->reflectance;
     b.L += rho *
-           light_events(
+           lights_.events(
                p.x, -r.d, lobe, [&](const glm::vec3& w) { return p.q * lobe.pdf(-r.d, w); }, rng);
     if (!(rng.next_float() < p.q)) return b;
     const glm::vec3 u = next3(rng);
@@ -483,7 +431,7 @@ class integrator {
     smc::lobe_table table;
     const auto d = surface_.distribution(p.x, -r.d, lobe, table);
     surface_vertex v;
-    v.direct = light_events(
+    v.direct = lights_.events(
         p.x, -r.d, lobe, [&](const glm::vec3& w) { return p.q * d.pdf(w); }, rng);
     v.G = d.integral();
     if (rng.next_float() < p.q) v.sample = surface_.begin(p.x, d, next3(rng));
@@ -535,7 +483,7 @@ class integrator {
       }
       // plain MC: not recorded (begin_phase); its value a·(direct + (Φ/p)·L)
       const auto s = inscatter_.begin_phase(x, -r.d, phase_, next3(rng));
-      const glm::vec3 direct = light_events(
+      const glm::vec3 direct = lights_.events(
           x, -r.d, phase_, [&](const glm::vec3& w) { return phase_.pdf(-r.d, w); }, rng);
       note(st, s);
       sum += beta * (a * direct);
@@ -581,16 +529,12 @@ class integrator {
         L = march_exit(r, e, rng, rec, st, bounce);
         break;
       }
-      // the step's σ: the medium's, or the voxel run's at t (an empty run is passed whole)
-      float sigma = scene_.sigma_t, t_end = e.t1;
-      if (voxels_) {
-        const auto run = voxels_->run_at(r, t, e.t1);
-        sigma = run.sigma;
-        t_end = run.t_end;
-        if (!(sigma > 0.0f)) {
-          t = t_end;
-          continue;
-        }
+      // the step's σ: the run's at t (an empty run is passed whole)
+      const participating_medium::run run = medium_.run_at(r, t, e.t1);
+      const float sigma = run.sigma, t_end = run.t_end;
+      if (!(sigma > 0.0f)) {
+        t = t_end;
+        continue;
       }
       const float len = std::min(settings_.optical_step / sigma, t_end - t);
       const float k_t = std::exp(-sigma * len);
@@ -602,8 +546,8 @@ class integrator {
       note(st, s);
       // the sun's share of k_s·L_i, at the step's point (x ∝ σ e^{-σ s} on the step)
       glm::vec3 sun(0.0f);
-      if (sun_ && k_s > 0.0f && bounce < settings_.max_bounces)
-        sun = k_s * sun_event(x, -r.d, phase_, rng);
+      if (lights_.sun() && k_s > 0.0f && bounce < settings_.max_bounces)
+        sun = k_s * lights_.sun_event(x, -r.d, phase_, rng);
       steps.push_back({s, sun});
       if (s.scattered) {
         if (bounce < settings_.max_bounces)
@@ -642,10 +586,7 @@ class integrator {
     const smc::ray_estimator<Strategy>& est = bounce == 0 ? ray_ : deep_;
     smc::lobe_table* table = *settings_.phase_aware ? &lobe_table_at(bounce) : nullptr;
     auto begin = [&](const auto& policy) {
-      if (!voxels_)
-        return est.begin(r.o, r.d, e.t0, e.t1, scene_.sigma_t, scene_.albedo, policy, u, phase_,
-                         table);
-      const auto& p = pieces(r, e);  // exact voxel runs (3D-DDA)
+      const auto& p = pieces(r, e);  // the medium's runs (voxels: exact, by 3D-DDA)
       return est.begin(r.o, r.d, e.t0, p.data(), std::uint32_t(p.size()), policy, u, phase_, table);
     };
     // efficiency: EARS below the camera segment; on it too unless camera_split fixes it
@@ -677,11 +618,11 @@ class integrator {
       if constexpr (Strategy::uses_cache) {
         const auto d = est.distribution(seg, j, phase_, table);
         c = est.scatter(seg, j, d, next3(rng));
-        direct = light_events(
+        direct = lights_.events(
             c.position(), -r.d, phase_, [&](const glm::vec3& w) { return d.pdf(w); }, rng);
       } else {
         c = est.scatter(seg, j, phase_, next3(rng));
-        direct = light_events(
+        direct = lights_.events(
             c.position(), -r.d, phase_, [&](const glm::vec3& w) { return phase_.pdf(-r.d, w); },
             rng);
       }
@@ -737,8 +678,8 @@ class integrator {
   const world& scene_;
   const cache_type& cache_;
   integrator_settings settings_;
-  bool nee_, sun_;
-  const voxel_medium* voxels_;  // null: homogeneous
+  lighting lights_;
+  participating_medium medium_;
   medium_phase phase_;
   smc::inscatter_estimator<Strategy> inscatter_;
   smc::surface_estimator<Strategy> surface_;  // with ε = surface_defensive

@@ -10,7 +10,7 @@
 #pragma once
 
 #include "geometry.hpp"
-#include "medium.hpp"
+#include "participating_medium.hpp"
 #include "ray.hpp"
 
 #include <smc/direction.hpp>
@@ -65,6 +65,8 @@ struct world {
   float anisotropy = 0.0f;  // the Henyey-Greenstein g of the medium (0: isotropic)
   smc::aabb box{glm::vec3(-1.0f), glm::vec3(1.0f)};
   std::shared_ptr<const voxel_medium> density;  // null: homogeneous σ_t in the box
+  // The medium as the transports query it (valid while density is not replaced).
+  participating_medium medium() const { return {sigma_t, density.get()}; }
   glm::vec3 top{1.0f, 0.85f, 0.6f};
   glm::vec3 bottom{0.1f, 0.25f, 0.6f};
   directional_light sun;  // off while its radiance is 0

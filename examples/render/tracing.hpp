@@ -36,18 +36,15 @@ inline extent trace_extent(const world& scene, const ray& r) {
   return e;
 }
 
-// The free-flight distance along r from e.t0: analog in a homogeneous medium, delta tracking
-// in a voxel one (+∞ or beyond e.t1: no collision before the medium ends).
+// The free-flight distance along r from e.t0 (participating_medium::sample_collision).
 inline float sample_collision(const world& scene, const ray& r, const extent& e, smc::pcg32& rng) {
-  if (scene.density) return scene.density->sample_collision(r, e.t0, e.t1, rng);
-  return e.t0 - std::log1p(-rng.next_float()) / scene.sigma_t;
+  return scene.medium().sample_collision(r, e.t0, e.t1, rng);
 }
 
 // e^{-∫σ_t} over the part [t0, t1] of r inside the medium (exact: voxel runs are summed).
 inline float exact_transmittance(const world& scene, const ray& r, float t0, float t1) {
   if (!(t1 > t0)) return 1.0f;
-  if (scene.density) return scene.density->exact_transmittance(r, t0, t1);
-  return std::exp(-scene.sigma_t * (t1 - t0));
+  return scene.medium().exact_transmittance(r, t0, t1);
 }
 
 // The transmittance of r.o + [0, dist]·r.d through the medium: exact in a homogeneous one, in
@@ -57,8 +54,7 @@ inline float transmittance(const world& scene, const ray& r, float dist, smc::pc
   if (!scene.clip(r, t0, t1)) return 1.0f;
   t1 = std::min(t1, dist);
   if (!(t1 > t0)) return 1.0f;
-  if (scene.density) return scene.density->ratio_transmittance(r, t0, t1, rng);
-  return std::exp(-scene.sigma_t * (t1 - t0));
+  return scene.medium().transmittance(r, t0, t1, rng);
 }
 
 // The same, exact (voxel runs summed): for MIS weights, which must not be random.
