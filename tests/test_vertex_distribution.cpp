@@ -44,44 +44,57 @@ struct learned {
   }
 };
 
-// E[g/p] = G (z-test) and pdf(ω) = the density of sample(), over n draws of d.
+// Over n draws of d: E[g/p] = G and E[Φ/p] = ∫Φ = 1 (z-tests: the second fails if the
+// sampling misses part of Φ's support, e.g. a lost ε floor), and pdf(ω) and control(ω) agree
+// with the sample's pdf and g (but for draws the (s, t) → ω → (s, t) round trip moves to a
+// neighbouring cell).
 template <typename D>
 void check_control_and_pdf(const D& d, pcg32& rng, int n) {
-  smc_test::batch_stat ratio(n);
-  std::uint64_t mismatch = 0;
+  smc_test::batch_stat ratio(n), weight(n);
+  std::uint64_t mismatch = 0, control_mismatch = 0;
   for (int i = 0; i < n; ++i) {
     const auto s = d.sample(next3(rng));
     mismatch += !(std::abs(d.pdf(s.direction) - s.pdf) <= 1e-4f * s.pdf);
     const glm::vec3 g = d.control(s);
-    // control(ω) at the sample's direction is control(sample) (up to the st round trip)
-    CHECK(glm::length(d.control(s.direction) - g) <= 1e-4f * (1.0f + glm::length(g)));
+    control_mismatch +=
+        !(glm::length(d.control(s.direction) - g) <= 1e-4f * (1.0f + glm::length(g)));
     ratio.add(glm::dot(glm::dvec3(g) / double(s.pdf) - glm::dvec3(d.integral()), kChannelWeights));
+    weight.add(double(d.factor(s.direction)) / double(s.pdf) - 1.0);
   }
-  INFO("E[g/p] - G = " << ratio.mean() << " se " << ratio.standard_error() << ", pdf mismatches "
-                       << mismatch);
+  INFO("E[g/p] - G = " << ratio.mean() << " se " << ratio.standard_error() << "; E[Φ/p] - 1 = "
+                       << weight.mean() << " se " << weight.standard_error() << "; pdf mismatches "
+                       << mismatch << ", control mismatches " << control_mismatch);
   CHECK(std::abs(ratio.mean()) <= smc_test::batch_stat::z_threshold * ratio.standard_error());
+  CHECK(std::abs(weight.mean()) <= smc_test::batch_stat::z_threshold * weight.standard_error());
   CHECK(double(mismatch) <= 1e-4 * n);
+  CHECK(double(control_mismatch) <= 1e-4 * n);
 }
 
-// The same tree and counters, and coefficients equal up to rounding: a hint-less record
-// evaluates g̃ at the (s, t) of its direction, the hinted one at the (s, t) it was drawn at
-// (one st → ω → st round trip apart).
+// The same tree, and per leaf the same record count, and coefficients, PDF weights (which g̃
+// moves) and residual moment equal up to rounding: a hint-less record evaluates g̃ at the
+// (s, t) of its direction, the hinted one at the (s, t) it was drawn at, one (s, t) → ω → (s, t)
+// round trip apart, which on rare draws lands in the neighbouring cell (at most 2 cells of a
+// leaf may differ).
 bool close_caches(const radiance_cache<glm::vec3>& a, const radiance_cache<glm::vec3>& b) {
   if (a.stats().nodes != b.stats().nodes || a.stats().records != b.stats().records) return false;
   bool eq = true;
   a.tree().for_each_leaf([&](std::uint32_t n, const directional_cache<glm::vec3>& leaf) {
     const auto& o = b.leaf(n);
-    if (!(o.shape() == leaf.shape())) {
+    if (!(o.shape() == leaf.shape()) || o.counter_sum() != leaf.counter_sum()) {
       eq = false;
       return;
     }
+    std::uint32_t differ = 0;
     for (std::uint32_t k = 0; k < leaf.cells(); ++k) {
       const glm::vec3 d = o.coefficient(k) - leaf.coefficient(k);
-      eq &= o.counter(k) == leaf.counter(k) &&
-            glm::length(d) <= 1e-5f * (1.0f + glm::length(leaf.coefficient(k)));
+      const float q = leaf.pdf_coefficient(k), dq = o.pdf_coefficient(k) - q;
+      differ += !(o.counter(k) == leaf.counter(k) &&
+                  glm::length(d) <= 1e-5f * (1.0f + glm::length(leaf.coefficient(k))) &&
+                  std::abs(dq) <= 1e-4f * (1e-6f + std::abs(q)));
     }
+    eq &= differ <= 2;
     eq &= std::abs(o.residual_second_moment() - leaf.residual_second_moment()) <=
-          1e-4f * (1.0f + leaf.residual_second_moment());
+          1e-3f * (1.0f + leaf.residual_second_moment());
   });
   return eq;
 }
@@ -128,6 +141,12 @@ TEST_CASE("each form's control variate integrates to its G, and pdf matches samp
     const S d(leaf, lobe, wo, 0.3f, &t);
     REQUIRE(d.form() == vertex_form::product);
     check_control_and_pdf(d, rng, 400000);
+    // ε = 0 asked: raised to the floor, so the lobe still covers the horizon's slivers
+    const S floor(leaf, lobe, wo, 0.0f, &t);
+    CHECK(floor.defensive() == min_product_defensive);
+    check_control_and_pdf(floor, rng, 400000);
+    // an explicit product form without a fitting table falls back to the cache form
+    CHECK(S(leaf, lobe, wo, 0.3f, vertex_form::product, nullptr).form() == vertex_form::cache);
     lobe_table other;
     other.fill(centres, grid_shape{2, 1}, lobe, wo);
     CHECK(S(leaf, lobe, wo, 0.3f, &other).form() == vertex_form::cache);
@@ -156,6 +175,21 @@ TEST_CASE("each form's control variate integrates to its G, and pdf matches samp
   }
 }
 
+TEST_CASE("a distribution is current until its table is refilled", "[distribution]") {
+  const learned l(glm::vec3(0.0f), 2000);
+  const leaf_view<glm::vec3> leaf = l.cache.view(glm::vec3(0.0f));
+  const henyey_greenstein hg(0.5f), other(-0.5f);
+  const cell_centre_table centres(lobe_table::capacity);
+  const glm::vec3 wo(0.0f, 0.0f, 1.0f);
+  lobe_table t;
+  t.fill(centres, leaf.shape(), hg, wo);
+  const vertex_distribution<is1_cv2, glm::vec3, henyey_greenstein> d(leaf, hg, wo, 0.1f, &t);
+  REQUIRE(d.form() == vertex_form::product);
+  CHECK(d.current());
+  t.fill(centres, leaf.shape(), other, wo);  // another lobe: d's G and sum no longer match
+  CHECK_FALSE(d.current());
+}
+
 TEST_CASE("a leaf view is current until the cache changes", "[distribution]") {
   radiance_cache<glm::vec3> cache(test_config());
   const glm::vec3 x(0.1f, 0.2f, 0.3f);
@@ -173,6 +207,15 @@ TEST_CASE("a leaf view is current until the cache changes", "[distribution]") {
   std::vector<staged_recorder<glm::vec3>> buffers(1);
   merge_stage(cache, buffers);
   CHECK_FALSE(w.current());
+  // assigning to the cache, or moving from it, changes it too
+  const leaf_view<glm::vec3> before_copy = cache.view(x);
+  radiance_cache<glm::vec3> other(test_config());
+  cache = other;
+  CHECK_FALSE(before_copy.current());
+  const leaf_view<glm::vec3> before_move = cache.view(x);
+  radiance_cache<glm::vec3> moved(std::move(cache));
+  CHECK_FALSE(before_move.current());
+  CHECK(moved.view(x).current());
 }
 
 TEST_CASE("a record without a hint learns what the hinted record of the same direction does",

@@ -1,6 +1,6 @@
-// One record: the update side's only input (docs/embedding.md, "Learning"). A renderer records
-// every direction it traced from x, with the radiance L the trace brought back: one drawn from
-// a vertex_distribution (whose sample carries a hint) or any other (a next-event direction).
+// One record: the update side's only input (docs/method.md, "Records: the update side"). A renderer
+// records every direction it traced from x, with the radiance L the trace brought back: one drawn
+// from a vertex_distribution (whose sample carries a hint) or any other (a next-event direction).
 #pragma once
 
 #include "smc/bspline_grid.hpp"
@@ -16,9 +16,9 @@ namespace smc {
 // without a lookup if the leaf has not changed shape since; otherwise it looks x up again.
 template <typename Spectrum>
 struct record_hint {
-  std::uint32_t leaf;
-  grid_shape shape;
-  std::uint32_t cell;
+  std::uint32_t leaf = 0;
+  grid_shape shape{};
+  std::uint32_t cell = 0;
   Spectrum cached_radiance;  // g̃(ω) at query time (0 for cv0)
 };
 

@@ -52,7 +52,8 @@ class staged_recorder;
 // What one stage boundary did (merge_stage, recorder.hpp).
 struct stage_summary {
   std::uint64_t records = 0, rejected = 0, stale = 0, leaves_touched = 0;
-  std::uint64_t unkeyed = 0;  // of the rejected: records made before their path's begin_path
+  std::uint64_t unkeyed = 0;   // of the rejected: records made before their path's begin_path
+  std::uint64_t unhinted = 0;  // of the rejected: hint-less records to a recorder without a cache
 };
 template <typename Spectrum, typename Executor>
 stage_summary merge_stage(radiance_cache<Spectrum>&, std::vector<staged_recorder<Spectrum>>&,
@@ -179,14 +180,15 @@ class radiance_cache {
 
   // Adds the record (x, ω, L) to the leaf at x (docs/method.md, "Directional cache"), then
   // refines that leaf if its criterion is met. With a hint whose leaf still has its shape, the
-  // record goes to the hinted cell with the hinted g̃, without a lookup; with a residual, that
-  // goes to the leaf's residual moment. Returns false if rejected (counted: non-finite L, bad
-  // direction, NaN position).
+  // record goes to the hinted cell with the hinted g̃, without a lookup (a hint of another
+  // shape, or of a cell the leaf does not have, is ignored: x is looked up); with a residual,
+  // that goes to the leaf's residual moment. Returns false if rejected (counted: non-finite L
+  // or g̃; without a usable hint, a bad direction or a NaN position).
   template <cv_order Order>
   bool record(const cache_record<Spectrum>& r) {
     index n = r.hint ? r.hint->leaf : index(0);
     if (r.hint && n < tree_.node_count() && tree_.is_leaf(n) &&
-        tree_.payload(n).shape() == r.hint->shape) {
+        tree_.payload(n).shape() == r.hint->shape && r.hint->cell < tree_.payload(n).cells()) {
       if (!tree_.payload(n).record_in_cell(r.hint->cell, r.radiance, r.hint->cached_radiance))
         return reject();
     } else {

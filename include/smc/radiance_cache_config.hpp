@@ -61,7 +61,8 @@ struct radiance_cache_stats {
   std::uint64_t refused_depth = 0;     // refinements refused by max_depth
   std::uint64_t refused_budget = 0;    // refinements refused by memory_budget
   std::uint64_t rejected_records = 0;  // non-finite radiance (begin_phase's too), bad ω or x,
-                                       // staged records of no begun path (recorder.hpp)
+                                       // staged records of no begun path or without a hint
+                                       // (recorder.hpp)
   std::uint64_t stale_records = 0;     // staged records whose leaf had split since (recorder.hpp)
   std::uint64_t outside_points = 0;    // positions clamped into the bounds (queries and records)
   std::uint64_t stages = 0;            // finish_stage() calls (stage boundaries)

@@ -73,6 +73,9 @@ class alignas(64) staged_recorder {
   // counted (unhinted()).
   staged_recorder() = default;
   explicit staged_recorder(const radiance_cache<Spectrum>& cache) : cache_(&cache) {}
+  explicit staged_recorder(const radiance_cache<Spectrum>&&) = delete;  // dangles
+  // The cache hint-less records take their hints from (nullptr: none).
+  const radiance_cache<Spectrum>* cache() const { return cache_; }
 
   // Starts a path: its records are keyed (key, 0), (key, 1), ... in the order they arrive,
   // which for a fixed cache and fixed random numbers is the same on every run. Call it once
@@ -108,8 +111,9 @@ class alignas(64) staged_recorder {
   void reject() { ++rejected_; }
 
   const std::vector<staged_record<Spectrum>>& records() const { return buffer_; }
-  // Records rejected this stage (NaN/Inf radiance, and records of no begun path), and the
-  // latter alone.
+  // Records rejected this stage (NaN/Inf radiance, records of no begun path, hint-less records
+  // without a cache or of a position or direction the cache would reject), and the second and
+  // third kind alone.
   std::uint64_t rejected() const { return rejected_; }
   std::uint64_t unkeyed() const { return unkeyed_; }
   std::uint64_t unhinted() const { return unhinted_; }
@@ -168,6 +172,8 @@ stage_summary merge_stage(radiance_cache<Spectrum>& cache,
   for (const auto& b : buffers) {
     summary.rejected += b.rejected();
     summary.unkeyed += b.unkeyed();
+    summary.unhinted += b.unhinted();
+    assert(b.cache() == nullptr || b.cache() == &cache);  // a recorder of this cache
   }
   // Counting sort by leaf (node ids beyond the tree are stale: one bucket at the end), then
   // by key within each leaf.

@@ -30,6 +30,24 @@
 
 namespace smc {
 
+// A change counter that a copy or a move also advances: views of an object that was assigned
+// to or moved from must not see their old value again (leaf_view::current()).
+struct change_counter {
+  std::uint64_t value = 0;
+  change_counter() = default;
+  change_counter(const change_counter& o) : value(o.value + 1) {}
+  change_counter(change_counter&& o) noexcept : value(o.value + 1) { ++o.value; }
+  change_counter& operator=(const change_counter& o) {
+    value = (value > o.value ? value : o.value) + 1;
+    return *this;
+  }
+  change_counter& operator=(change_counter&& o) noexcept {
+    value = (value > o.value ? value : o.value) + 1;
+    ++o.value;
+    return *this;
+  }
+};
+
 template <typename Spectrum>
 struct leaf_header {
   using pdf_tree = typename directional_cache<Spectrum>::pdf_tree;
@@ -61,7 +79,7 @@ struct leaf_header {
 };
 
 // One leaf, located once: the cache's own quantities at a vertex (its PDF alone, without a
-// strategy's mixture: that is vertex_view).
+// strategy's mixture: that is vertex_distribution).
 template <typename Spectrum>
 class leaf_view {
  public:
@@ -75,8 +93,8 @@ class leaf_view {
   explicit leaf_view(const leaf_header<Spectrum>& h, const std::uint64_t* epoch = nullptr)
       : h_(&h), epoch_(epoch), seen_(epoch ? *epoch : 0) {}
 
-  // false once the cache has changed since the view was taken (docs/embedding.md, "Views
-  // and learning"): its values may then be another state's.
+  // false once the cache has changed since the view was taken (docs/method.md, "The vertex
+  // distribution"): its values may then be another state's.
   bool current() const { return !epoch_ || *epoch_ == seen_; }
 
   std::uint32_t node() const { return h_->node; }
@@ -144,7 +162,7 @@ class cache_snapshot {
   // the cache's memory budget can predict them.
   template <typename Tree>
   void rebuild(const Tree& tree) {
-    ++epoch_;
+    ++epoch_.value;
     bounds_ = tree.bounds();
     const auto& nodes = tree.nodes();
     child_.reserve(tree.node_capacity());
@@ -172,7 +190,7 @@ class cache_snapshot {
   template <typename Tree>
   void refresh_leaf(const Tree& tree, index n) {
     assert(!(child_[n] < leaf_bit));
-    ++epoch_;
+    ++epoch_.value;
     leaf_header<Spectrum>& h = leaf_[child_[n] & ~leaf_bit];
     h.refresh(tree.payload(n));
     node_[n] = summary(h);
@@ -217,10 +235,10 @@ class cache_snapshot {
     return leaf_[child_[leaf_node] & ~leaf_bit];
   }
   leaf_view<Spectrum> view(index leaf_node) const {
-    return leaf_view<Spectrum>(header(leaf_node), &epoch_);
+    return leaf_view<Spectrum>(header(leaf_node), &epoch_.value);
   }
   // Counts every change of the arrays (rebuild, refresh_leaf).
-  std::uint64_t epoch() const { return epoch_; }
+  std::uint64_t epoch() const { return epoch_.value; }
   leaf_view<Spectrum> view_at(const glm::vec3& x) const { return view(locate(x)); }
 
   std::size_t bytes() const {
@@ -298,7 +316,7 @@ class cache_snapshot {
   std::vector<index> grid_;
   std::uint32_t grid_depth_ = 0;
   glm::vec3 grid_cell_{1.0f}, grid_scale_{1.0f};
-  std::uint64_t epoch_ = 0;
+  change_counter epoch_;
 };
 
 }  // namespace smc

@@ -8,8 +8,7 @@
 //     sphere, where the control variate lives); the control variate is the cell-constant
 //     g = c_k·max(0, n·ω_k)/π, G = (4π/N)·Σ_k c_k·max(0, n·ω_k)/π exact. (The cosine-weighted
 //     integral of the B-spline itself is not closed-form, so cv2 uses this order-0 form too.)
-//   lobe form (any other shape): p_lobe, no control variate (cv0), still unbiased.
-//   plain Monte Carlo (is0_cv0): the cosine alone.
+//   lobe form (any other shape, and plain Monte Carlo, is0_cv0): p_lobe, no control variate.
 // estimate: L_r/ρ = G + (f - g)/p, f = L(ω)·max(0, n·ω)/π. A sample below the surface has
 // f = 0 and needs no trace (traced() false): its estimate is G - g/p. The record is (x, ω, L)
 // with the strategy's g̃(ω), as at a medium vertex.
@@ -67,18 +66,13 @@ class surface_estimator : public detail::recording_estimator<surface_estimator<S
     return distribution_type(l, lobe, w, eps_, fits ? vertex_form::product : vertex_form::lobe,
                              fits ? &table : nullptr);
   }
-  distribution_type distribution(const glm::vec3&, const glm::vec3&, surface_lobe&&,
+  distribution_type distribution(const glm::vec3&, const glm::vec3&, const surface_lobe&&,
                                  lobe_table&) const = delete;  // dangles
 
-  // Draws ω_i (u: vertex_distribution::sample's three numbers) with g and G.
+  // Draws ω_i (u: vertex_distribution::sample's three numbers) with g and G, from d: its
+  // pdf(ω) is the density of every strategy's draw (plain MC, is0_cv0, records nothing).
   sample begin(const glm::vec3& x, const distribution_type& d, const glm::vec3& u) const {
-    if constexpr (!Strategy::uses_cache) {  // plain Monte Carlo: cosine sampling
-      const Spectrum zero = spectrum_traits<Spectrum>::zero();
-      const phase_sample ps = cosine_lobe{d.lobe().n}.sample(d.wo(), {u.y, u.z});
-      return {x, d.wo(), ps.direction, ps.pdf, ps.pdf, zero, zero, std::nullopt};
-    } else {
-      return sample_vertex(x, d, u);
-    }
+    return sample_vertex(x, d, u);
   }
 
   // G + (f - g)/p for the traced L (L is ignored when !traced()).

@@ -14,9 +14,10 @@
 //            any lobe, because every cell has solid angle 4π/N (docs/method.md, "Anisotropy").
 // is0 strategies sample p_lobe (ε = 1); cv0 strategies have g = G = 0.
 //
-// A distribution reads its leaf while it lives: it is valid until the cache next changes (an
-// immediate record, a stage boundary); debug builds assert that (leaf_view::current()). Any
-// number of directions can be drawn from one distribution (splitting).
+// A distribution reads its leaf and its table while it lives: it is valid until the cache next
+// changes (an immediate record, a stage boundary) and until its table is refilled; debug builds
+// assert both (leaf_view::current(), lobe_table::generation). Any number of directions can be
+// drawn from one distribution (splitting).
 #pragma once
 
 #include "smc/cell_centres.hpp"
@@ -53,8 +54,9 @@ enum class vertex_form { lobe, cache, product };
 // filled once for many vertices of the same ω_o (a ray segment's knots and forced points).
 struct lobe_table {
   static constexpr std::uint32_t capacity = 512;
-  grid_shape shape{0, 0};  // empty
-  glm::vec3 wo{0.0f};      // the ω_o it was filled for
+  grid_shape shape{0, 0};        // empty
+  glm::vec3 wo{0.0f};            // the ω_o it was filled for
+  std::uint64_t generation = 0;  // counts the fills: a distribution on an older one is stale
   float value[capacity];
 
   bool fits(grid_shape g) const { return shape == g && g.cells() > 0; }
@@ -63,6 +65,7 @@ struct lobe_table {
   template <typename Lobe>
   void fill(const cell_centre_table& centres, grid_shape g, const Lobe& lobe, const glm::vec3& w) {
     const glm::vec3* c = centres.find(g);
+    ++generation;
     shape = {0, 0};
     if (!c || g.cells() > capacity) return;
     for (std::uint32_t k = 0; k < g.cells(); ++k) value[k] = lobe.eval(w, c[k]);
@@ -103,24 +106,26 @@ class vertex_distribution {
             leaf, lobe, wo, defensive,
             table && table->fits(leaf.shape()) ? vertex_form::product : vertex_form::cache, table) {
   }
-  // An explicit form (product: the table must fit the leaf's shape).
+  // An explicit form (product: with a table that fits the leaf's shape, else the cache form).
   vertex_distribution(leaf_view<Spectrum> leaf, const Lobe& lobe, const glm::vec3& wo,
                       float defensive, vertex_form form, const lobe_table* table)
       : leaf_(leaf),
         lobe_(&lobe),
         wo_(safe_normalize(wo)),
-        form_(form),
+        form_(form == vertex_form::product && !(table && table->fits(leaf.shape()))
+                  ? vertex_form::cache
+                  : form),
         eps_(Strategy::importance_sampling && form != vertex_form::lobe
                  ? detail::clamp_defensive(defensive)
                  : 1.0f),
         G_(spectrum_traits<Spectrum>::zero()) {
-    assert(form != vertex_form::product || (table && table->fits(leaf_.shape())));
     if (form_ == vertex_form::cache) {
       if constexpr (order != cv_order::none) G_ = leaf_.mean();
       return;
     }
     if (form_ != vertex_form::product) return;
     table_ = table;
+    table_generation_ = table->generation;
     if constexpr (order != cv_order::none)
       G_ = cell_constant_integral(leaf_, [this](std::uint32_t k) { return table_->value[k]; });
     if (!(eps_ < 1.0f)) return;  // is0 (or ε = 1): p_lobe
@@ -147,6 +152,10 @@ class vertex_distribution {
   float defensive() const { return eps_; }
   // true: p_cache is the product q_k·Φ_k
   bool product() const { return form_ == vertex_form::product && eps_ < 1.0f; }
+  // false once the cache has changed or the table been refilled since construction.
+  bool current() const {
+    return leaf_.current() && (!table_ || table_->generation == table_generation_);
+  }
 
   // Φ(ω_o, ω).
   float factor(const glm::vec3& w) const { return lobe_->eval(wo_, w); }
@@ -155,7 +164,8 @@ class vertex_distribution {
   const Spectrum& integral() const { return G_; }
   // g at a sample of this distribution, and at any direction.
   Spectrum control(const sample_result& s) const {
-    assert(leaf_.current());
+    assert(current());
+    assert(s.cell < leaf_.shape().cells());
     if constexpr (order == cv_order::none) {
       return spectrum_traits<Spectrum>::zero();
     } else if (form_ == vertex_form::product) {
@@ -172,14 +182,14 @@ class vertex_distribution {
   }
   // g̃ of the strategy's order at (s, t) (0 for cv0): the value a record learns with.
   Spectrum cached_radiance_at(const glm::vec2& st) const {
-    assert(leaf_.current());
+    assert(current());
     return leaf_.template cached_radiance_at<order>(st);
   }
 
   // Draws ω_i from u ∈ [0, 1)³: u.x chooses the mixture component and, for the cache, the
   // cell; (u.y, u.z) the point inside the cell or the lobe's two numbers.
   sample_result sample(const glm::vec3& u) const {
-    assert(leaf_.current());
+    assert(current());
     const glm::vec2 uv{u.y, u.z};
     if (eps_ < 1.0f && !(u.x < eps_)) {  // the cache component
       const float ux = eps_ > 0.0f ? detail::remap(u.x, eps_, 1.0f - eps_) : u.x;
@@ -202,7 +212,7 @@ class vertex_distribution {
 
   // The density sample() draws ω with.
   float pdf(const glm::vec3& w) const {
-    assert(leaf_.current());
+    assert(current());
     return mixture(cell_of_direction(w, leaf_.shape()), lobe_->pdf(wo_, w));
   }
 
@@ -246,6 +256,7 @@ class vertex_distribution {
   float eps_;  // 1: the lobe alone
   Spectrum G_;
   const lobe_table* table_ = nullptr;
+  std::uint64_t table_generation_ = 0;
   double product_total_ = 0.0;  // Σ_k q_k·Φ_k
 };
 
