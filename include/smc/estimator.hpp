@@ -119,15 +119,15 @@ auto sample_vertex(const glm::vec3& x, const Distribution& d, const glm::vec3& u
   using Spectrum = typename Distribution::spectrum;
   const auto r = d.sample(u);
   const leaf_view<Spectrum>& l = d.leaf();
-  return vertex_sample<Spectrum>{
-      x,
-      d.wo(),
-      r.direction,
-      r.pdf,
-      d.factor(r.direction),
-      d.integral(),
-      d.control(r),
-      record_hint<Spectrum>{l.node(), l.shape(), r.cell, d.cached_radiance_at(r.st)}};
+  const Spectrum cached = d.cached_radiance_at(r.st);  // g̃(ω_i): the record's, and g's (cache)
+  return vertex_sample<Spectrum>{x,
+                                 d.wo(),
+                                 r.direction,
+                                 r.pdf,
+                                 d.factor(r.direction),
+                                 d.integral(),
+                                 d.control(r, cached),
+                                 record_hint<Spectrum>{l.node(), l.shape(), r.cell, cached}};
 }
 
 template <typename Strategy, typename Spectrum = glm::vec3>

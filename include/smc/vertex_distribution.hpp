@@ -164,6 +164,10 @@ class vertex_distribution {
   const Spectrum& integral() const { return G_; }
   // g at a sample of this distribution, and at any direction.
   Spectrum control(const sample_result& s) const {
+    return form_ == vertex_form::cache ? control(s, cached_radiance_at(s.st)) : control(s, {});
+  }
+  // The same given g̃ at the sample (cached_radiance_at(s.st)), which the cache form reads.
+  Spectrum control(const sample_result& s, const Spectrum& cached) const {
     assert(current());
     assert(s.cell < leaf_.shape().cells());
     if constexpr (order == cv_order::none) {
@@ -171,7 +175,7 @@ class vertex_distribution {
     } else if (form_ == vertex_form::product) {
       return scale(leaf_.coefficient(s.cell), table_->value[s.cell]);
     } else if (form_ == vertex_form::cache) {
-      return scale(cached_radiance_at(s.st), inv_four_pi);
+      return scale(cached, inv_four_pi);
     } else {
       return spectrum_traits<Spectrum>::zero();
     }

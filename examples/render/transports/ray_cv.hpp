@@ -36,6 +36,10 @@ glm::vec3 integrator<Strategy>::ray_cv(const ray& r, const extent& e, path_conte
   const smc::ray_estimator<Strategy>& est = bounce == 0 ? ray_ : deep_;
   smc::lobe_table* table = *settings_.phase_aware ? &lobe_table_at(bounce) : nullptr;
   auto begin = [&](const auto& policy) {
+    // a homogeneous segment is one piece, which the estimator's single-piece overload folds
+    if (medium_.homogeneous())
+      return est.begin(r.o, r.d, e.t0, e.t1, medium_.sigma_t(), scene_.albedo, policy, u, phase_,
+                       table);
     const auto& p = pieces(r, e);  // the medium's runs (voxels: exact, by 3D-DDA)
     return est.begin(r.o, r.d, e.t0, p.data(), std::uint32_t(p.size()), policy, u, phase_, table);
   };
