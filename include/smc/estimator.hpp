@@ -28,6 +28,7 @@
 // channel; ω_o and the step's ray direction are normalised, zero or NaN ones become +z.
 #pragma once
 
+#include "smc/cache_query.hpp"
 #include "smc/cache_record.hpp"
 #include "smc/cell_centres.hpp"
 #include "smc/phase.hpp"
@@ -147,10 +148,10 @@ class inscatter_estimator
   // samples the product q_k·Φ_k. O(N) per vertex; leaves of more than max_cv_cells cells (at
   // most lobe_table::capacity) or of non-power-of-two shapes keep the cache form. Off for
   // is0_cv0 (no cache).
-  explicit inscatter_estimator(const cache_type& cache, float defensive = default_defensive,
+  explicit inscatter_estimator(cache_query<Spectrum> cache, float defensive = default_defensive,
                                bool phase_aware = false,
                                std::uint32_t max_cv_cells = lobe_table::capacity)
-      : cache_(&cache),
+      : cache_(cache),
         eps_(detail::clamp_defensive(defensive)),
         centres_(phase_aware && Strategy::uses_cache
                      ? (max_cv_cells < lobe_table::capacity ? max_cv_cells : lobe_table::capacity)
@@ -160,13 +161,12 @@ class inscatter_estimator
   bool phase_aware() const { return centres_.find({1, 1}) != nullptr; }
   // The cell centres of the product form (empty unless phase_aware()).
   const cell_centre_table& centres() const { return centres_; }
-  const cache_type& cache() const { return *cache_; }
 
   // The vertex at x, ω_o (one leaf lookup) in the cache form. The phase must outlive it.
   template <typename Phase>
   distribution_type<Phase> distribution(const glm::vec3& x, const glm::vec3& wo,
                                         const Phase& phase) const {
-    return distribution_type<Phase>(cache_->view(x), phase, wo, eps_);
+    return distribution_type<Phase>(cache_.view(x), phase, wo, eps_);
   }
   // The same, phase-aware: fills `table` with Φ(ω_o, ·) at the leaf's cell centres, the
   // product form's (made empty, and the cache form used, if not phase-aware or the shape is
@@ -174,7 +174,7 @@ class inscatter_estimator
   template <typename Phase>
   distribution_type<Phase> distribution(const glm::vec3& x, const glm::vec3& wo, const Phase& phase,
                                         lobe_table& table) const {
-    const leaf_view<Spectrum> l = cache_->view(x);
+    const leaf_view<Spectrum> l = cache_.view(x);
     table.fill(centres_, l.shape(), phase, safe_normalize(wo));
     return distribution_type<Phase>(l, phase, wo, eps_, &table);
   }
@@ -227,7 +227,7 @@ class inscatter_estimator
   }
 
  private:
-  const cache_type* cache_;
+  cache_query<Spectrum> cache_;
   float eps_;
   cell_centre_table centres_;  // empty unless phase-aware
 };
@@ -256,8 +256,8 @@ class step_estimator
   using sample = step_sample<Spectrum>;
   static constexpr cv_order order = Strategy::control_variate;
 
-  explicit step_estimator(const cache_type& cache, float defensive = default_defensive)
-      : cache_(&cache), eps_(detail::clamp_defensive(defensive)) {}
+  explicit step_estimator(cache_query<Spectrum> cache, float defensive = default_defensive)
+      : cache_(cache), eps_(detail::clamp_defensive(defensive)) {}
 
   // One step at x of a ray travelling along `dir` (unit). u.x picks the branch, (u.y, u.z, u.w)
   // are the direction's three numbers (vertex_distribution::sample).
@@ -278,7 +278,7 @@ class step_estimator
           true, x,    ps.direction, (1.0f - pt_analog) * ps.pdf, phase.eval(wo, ps.direction), k_t,
           k_s,  zero, std::nullopt};
     } else {
-      const vertex_distribution<Strategy, Spectrum, Phase> v(cache_->view(x), phase, wo, eps_);
+      const vertex_distribution<Strategy, Spectrum, Phase> v(cache_.view(x), phase, wo, eps_);
       const leaf_view<Spectrum>& c = v.leaf();
       const glm::vec2 st_ray = direction_to_st(dir);
       const std::uint32_t cell_ray = cell_of(st_ray, c.shape());
@@ -334,7 +334,7 @@ class step_estimator
   }
 
  private:
-  const cache_type* cache_;
+  cache_query<Spectrum> cache_;
   float eps_;
 };
 

@@ -106,8 +106,8 @@ class ray_estimator {
   using distribution_type = vertex_distribution<Strategy, Spectrum, Phase>;
   static constexpr bool uses_cv = Strategy::control_variate != cv_order::none;
 
-  ray_estimator(const cache_type& cache, const ray_cv_config& config = {})
-      : cache_(&cache), config_(config), inscatter_(cache, config.defensive, config.phase_aware) {
+  ray_estimator(cache_query<Spectrum> cache, const ray_cv_config& config = {})
+      : cache_(cache), config_(config), inscatter_(cache, config.defensive, config.phase_aware) {
     config_.knots = config.knots < 1
                         ? 1
                         : (config.knots > segment::max_knots ? segment::max_knots : config.knots);
@@ -141,7 +141,7 @@ class ray_estimator {
     }
     seg.transmittance = E;
     if (!(seg.weight > 0.0f)) return seg;  // nothing scatters: T·L_behind exactly
-    const auto& snap = cache_->snapshot();
+    const auto& snap = cache_.snapshot();
     // G' and its integral
     if constexpr (uses_cv) {
       if (config_.g_prime == ray_cv_config::g_prime_kind::knots) {
@@ -211,7 +211,7 @@ class ray_estimator {
       const float uj = (float(j) + u.y) / float(seg.continuations);
       seg.distance[j] = walk.at(uj);
       seg.position[j] = o + seg.distance[j] * d;
-      cache_->count_if_outside(seg.position[j]);  // an in-scatter query there (knots are not)
+      cache_.count_if_outside(seg.position[j]);  // an in-scatter query there (knots are not)
       seg.leaf[j] = snap.locate(seg.position[j]);
       prefetch(&snap.header(seg.leaf[j]));  // scatter() reads it next
       seg.g_prime[j] = g_prime_at(seg, uj, seg.position[j], snap);
@@ -250,7 +250,7 @@ class ray_estimator {
                                         lobe_table* table = nullptr) const {
     assert(j < seg.continuations);
     // immediate learning may have refined the leaf since begin(): then locate again
-    const auto& snap = cache_->snapshot();
+    const auto& snap = cache_.snapshot();
     const std::uint32_t n = snap.is_leaf(seg.leaf[j]) ? seg.leaf[j] : snap.locate(seg.position[j]);
     const leaf_view<Spectrum> l = snap.view(n);
     const glm::vec3 wo = -seg.direction;
@@ -358,7 +358,7 @@ class ray_estimator {
   // ∫ α e^{-τ} G' dτ over the nodes each piece crosses.
   void octree_control(const glm::vec3& o, const glm::vec3& d, float t0, const medium_piece* pieces,
                       std::uint32_t count, segment& seg) const {
-    const auto& snap = cache_->snapshot();
+    const auto& snap = cache_.snapshot();
     Spectrum sum = spectrum_traits<Spectrum>::zero();
     double m2 = 0.0, mass_sum = 0.0;
     seg.young = ~std::uint32_t(0);
@@ -368,7 +368,7 @@ class ray_estimator {
       if (p.albedo > 0.0f && p.t_end > t_prev) {
         const float E_in = E, sigma = p.sigma_t, alpha = p.albedo, start = t_prev;
         float e_in = -1.0f;  // e^{-σ(t_in - start)}, carried from one node to the next
-        cache_->tree().for_each_node_along(
+        cache_.for_each_node_along(
             o, d, t_prev, p.t_end, config_.level, [&](float a, float b, std::uint32_t node) {
               // the first node may start inside the piece (the octree's bounds clip it)
               if (e_in < 0.0f) e_in = std::exp(-sigma * (a - start));
@@ -390,7 +390,7 @@ class ray_estimator {
     if (seg.young == ~std::uint32_t(0)) seg.young = 0;
   }
 
-  const cache_type* cache_;
+  cache_query<Spectrum> cache_;
   ray_cv_config config_;
   inscatter_estimator<Strategy, Spectrum> inscatter_;
 };

@@ -2,6 +2,7 @@
 #pragma once
 
 #include "smc/bspline_grid.hpp"
+#include "smc/cache_query.hpp"
 #include "smc/cache_record.hpp"
 #include "smc/direction.hpp"
 #include "smc/directional_cache.hpp"

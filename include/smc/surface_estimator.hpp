@@ -48,9 +48,10 @@ class surface_estimator : public detail::recording_estimator<surface_estimator<S
   using distribution_type = vertex_distribution<Strategy, Spectrum, surface_lobe>;
   static constexpr float default_surface_defensive = 0.3f;
 
-  explicit surface_estimator(const cache_type& cache, float defensive = default_surface_defensive,
+  explicit surface_estimator(cache_query<Spectrum> cache,
+                             float defensive = default_surface_defensive,
                              std::uint32_t max_cv_cells = lobe_table::capacity)
-      : cache_(&cache),
+      : cache_(cache),
         eps_(detail::clamp_defensive(defensive)),
         centres_(max_cv_cells < lobe_table::capacity ? max_cv_cells : lobe_table::capacity) {}
 
@@ -59,7 +60,7 @@ class surface_estimator : public detail::recording_estimator<surface_estimator<S
   // the distribution; its pdf(ω) is the density begin() draws with (for MIS).
   distribution_type distribution(const glm::vec3& x, const glm::vec3& wo, const surface_lobe& lobe,
                                  lobe_table& table) const {
-    const leaf_view<Spectrum> l = cache_->view(x);
+    const leaf_view<Spectrum> l = cache_.view(x);
     const glm::vec3 w = safe_normalize(wo);
     if constexpr (Strategy::uses_cache) table.fill(centres_, l.shape(), lobe, w);
     const bool fits = Strategy::uses_cache && table.fits(l.shape());
@@ -79,7 +80,7 @@ class surface_estimator : public detail::recording_estimator<surface_estimator<S
   Spectrum value(const sample& s, const Spectrum& L) const { return s.value(L); }
 
  private:
-  const cache_type* cache_;
+  cache_query<Spectrum> cache_;
   float eps_;
   cell_centre_table centres_;
 };
