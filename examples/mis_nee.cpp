@@ -1,8 +1,8 @@
 // Next-event estimation combined with cache sampling by multiple importance sampling (the
-// recipe of docs/embedding.md, "MIS with next-event estimation"), at scattering vertices in a
-// fog box lit by two spherical lights: a small, bright one above the vertices (cache
-// sampling rarely hits it, NEE does) and a large, dim one just below them (NEE by area
-// sampling is noisy so close to it, directional sampling is not), under a dim sky.
+// recipe of docs/embedding.md, "One vertex with next-event estimation"), at scattering vertices in
+// a fog box lit by two spherical lights: a small, bright one above the vertices (cache sampling
+// rarely hits it, NEE does) and a large, dim one just below them (NEE by area sampling is noisy so
+// close to it, directional sampling is not), under a dim sky.
 //
 // At a vertex x the in-scattered radiance is F = ∫ f, f = L(x, ω)·Φ(ω_o, ω), Φ a
 // Henyey-Greenstein phase function. The vertex's distribution (one lookup: its sample/pdf pair

@@ -15,7 +15,7 @@
 //   3. q_k += (r - q_k)/(n + 1),  c_k += (L - c_k)/(n + 1),  C_k += 1, with n = min(C_k, W)
 //      (the paper's weights 1/(C+1) and C/(C+1) up to the learning window W = 2^14 records;
 //      beyond it an exponential moving average, because a float average cannot resolve the
-//      increment of a record within 2^-24·C of the mean: method.md, "Learning at large counts").
+//      increment of a record within 2^-24·C of the mean: docs/method.md, "Directional cache").
 // Negative finite L is a legitimate record (a deeper vertex's control-variate estimate) and is
 // averaged in unclamped; q uses |L - g̃| ≥ 0. A record with a non-finite L, or a zero or
 // non-finite direction, is rejected, counted (rejected_records()) and changes nothing: the

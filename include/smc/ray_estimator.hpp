@@ -17,7 +17,7 @@
 // G' (ray_cv_config::g_prime):
 //   knots (default): linear in u through the leaf means at u_k = (k + ½)/K and constant beyond
 //     the outer knots; ∫_0^1 G' du is exactly the mean of the K knot values. Costs K point
-//     lookups, and is continuous along the ray (method.md, "Ray control variate").
+//     lookups, and is continuous along the ray (docs/method.md, "The ray control variate").
 //   octree: the mean of the octree node containing x(t) at `level` (the leaf if shallower),
 //     0 outside the cache's bounds; its integral sums the nodes the segment crosses.
 // begin() takes the roulette decision before any in-scatter query, so a killed segment costs
