@@ -199,12 +199,12 @@ TEST_CASE("roulette and splitting keep ray estimates unbiased", "[ray_estimator]
 TEST_CASE("the weight window: each continuation leaves within the window", "[ray_estimator]") {
   // s = k·W·f(β): a continuation's throughput β·W/s is β/k inside, high/k above, low/k below
   struct segment {
-    float weight;
+    float scattering_weight;
   };
   const segment seg{0.8f};
   for (float beta : {0.01f, 0.3f, 0.5f, 1.0f, 2.0f, 7.0f, 1e6f}) {
     const weight_window w{beta, 2.0f, 0.5f, 2.0f};
-    const float leaves = beta * seg.weight / w(seg);
+    const float leaves = beta * seg.scattering_weight / w(seg);
     INFO("throughput " << beta << ": leaves at " << leaves);
     CHECK(std::abs(leaves - std::clamp(beta, 0.5f, 2.0f) / 2.0f) <= 1e-6f * leaves);
   }
@@ -256,10 +256,10 @@ TEST_CASE("continuations: stratified positions, fresh directions, one snapshot",
   const auto seg = est.begin(o, d, 0.0f, &piece, 1, fixed_splitting{5.0f}, {0.5f, 0.25f});
   REQUIRE(seg.continuations == 5);
   CHECK(seg.splitting == 5.0f);
-  CHECK(seg.continuation_weight() == Approx(seg.weight / 5.0f));
+  CHECK(seg.continuation_weight() == Approx(seg.scattering_weight / 5.0f));
   // u_j = (j + ξ)/n: one forced point per stratum of the CDF 1 - e^{-σt} normalised by W/α
   const double W = 0.9 * (1.0 - std::exp(-1.5 * 2.0));
-  CHECK(seg.weight == Approx(W).epsilon(1e-5));
+  CHECK(seg.scattering_weight == Approx(W).epsilon(1e-5));
   for (std::uint32_t j = 0; j < seg.continuations; ++j) {
     const double u = (j + 0.25) / 5.0;
     const double t = -std::log1p(-u * W / 0.9) / 1.5;
@@ -309,7 +309,7 @@ TEST_CASE("the residual moment falls as the cache learns, and so does the effici
       const auto seg = est.begin(o, {1, 0, 0}, 0.0f, &piece, 1, fixed_splitting{1.0f},
                                  {rng.next_float(), rng.next_float()});
       m2 += double(seg.predicted_m2) / n;
-      s += double(policy.factor(seg.weight, seg.predicted_m2)) / n;
+      s += double(policy.factor(seg.scattering_weight, seg.predicted_m2)) / n;
       for (std::uint32_t j = 0; j < seg.continuations; ++j) {
         const auto c =
             est.scatter(seg, j, iso, {rng.next_float(), rng.next_float(), rng.next_float()});
@@ -327,7 +327,7 @@ TEST_CASE("the residual moment falls as the cache learns, and so does the effici
   CHECK(late.second < early.second);
   // a young segment keeps s = W whatever it predicts
   ray_segment<glm::vec3> young;
-  young.weight = 0.7f;
+  young.scattering_weight = 0.7f;
   young.predicted_m2 = 100.0f;
   young.young = 3;
   CHECK(policy(young) == 0.7f);

@@ -59,7 +59,7 @@ struct ray_segment {
 
   glm::vec3 direction{0.0f, 0.0f, 1.0f};  // the ray's (unit); ω_o = -direction at every x_j
   float transmittance = 1.0f;             // T: the weight of the radiance behind the segment
-  float weight = 0.0f;                    // W = ∫ α e^{-τ} dτ: the in-scattering's
+  float scattering_weight = 0.0f;         // W = ∫ α e^{-τ} dτ: the in-scattering's
   Spectrum g_prime_integral = spectrum_traits<Spectrum>::zero();  // W·∫_0^1 G' du, exact
   float predicted_m2 = 0.0f;        // mean of the leaves' learned residual moment along the segment
   std::uint32_t young = 0;          // residual count of the least-informed of those leaves
@@ -78,7 +78,9 @@ struct ray_segment {
     return scale(behind, transmittance) + g_prime_integral;
   }
   // The factor W/s of each continuation's residual.
-  float continuation_weight() const { return splitting > 0.0f ? weight / splitting : 0.0f; }
+  float continuation_weight() const {
+    return splitting > 0.0f ? scattering_weight / splitting : 0.0f;
+  }
 };
 
 // One continuation: the in-scatter sample at x_j and what to subtract from its estimate.
@@ -135,12 +137,12 @@ class ray_estimator {
       const medium_piece& p = pieces[i];
       assert(p.t_end >= t_prev && p.sigma_t >= 0.0f && p.albedo >= 0.0f && p.albedo <= 1.0f);
       const float E_next = E * std::exp(-p.sigma_t * length(p, t_prev));
-      seg.weight += p.albedo * (E - E_next);
+      seg.scattering_weight += p.albedo * (E - E_next);
       E = E_next;
       t_prev = p.t_end;
     }
     seg.transmittance = E;
-    if (!(seg.weight > 0.0f)) return seg;  // nothing scatters: T·L_behind exactly
+    if (!(seg.scattering_weight > 0.0f)) return seg;  // nothing scatters: T·L_behind exactly
     const auto& snap = cache_.snapshot();
     // G' and its integral
     if constexpr (uses_cv) {
@@ -151,7 +153,7 @@ class ray_estimator {
         std::uint32_t last_node = ~std::uint32_t(0);  // knots in one leaf share its value
         float m2 = 0.0f;
         seg.young = ~std::uint32_t(0);
-        piece_walk walk(pieces, count, t0, seg.weight, seg.transmittance);
+        piece_walk walk(pieces, count, t0, seg.scattering_weight, seg.transmittance);
         for (std::uint32_t k = 0; k < seg.knots; ++k) {
           const float tk = walk.at((float(k) + 0.5f) / float(seg.knots));
           const std::uint32_t node = snap.locate(o + tk * d, config_.level);
@@ -178,14 +180,14 @@ class ray_estimator {
           m2 += info.residual_m2;
           seg.young = info.residual_count < seg.young ? info.residual_count : seg.young;
         }
-        seg.g_prime_integral = scale(sum, seg.weight / float(seg.knots));
+        seg.g_prime_integral = scale(sum, seg.scattering_weight / float(seg.knots));
         seg.predicted_m2 = m2 / float(seg.knots);
       } else {
         octree_control(o, d, t0, pieces, count, seg);
       }
     } else {
       // cv0: no control variate; the leaves' residual moments still guide the policy
-      piece_walk walk(pieces, count, t0, seg.weight, seg.transmittance);
+      piece_walk walk(pieces, count, t0, seg.scattering_weight, seg.transmittance);
       const std::uint32_t node = snap.locate(o + walk.at(0.5f) * d);
       const auto& info = snap.summary(node);
       seg.predicted_m2 = info.residual_m2;
@@ -199,14 +201,14 @@ class ray_estimator {
     // (an s ≤ 0 or NaN would drop the residual, a bias: such a policy falls back to s = W)
     float s = float(policy(static_cast<const segment&>(seg)));
     assert(s > 0.0f);
-    if (!(s > 0.0f)) s = seg.weight;
+    if (!(s > 0.0f)) s = seg.scattering_weight;
     const float s_max = float(segment::max_continuations);
     seg.splitting = s > 0.0f ? (s < s_max ? s : s_max) : 0.0f;
     const auto whole = std::uint32_t(seg.splitting);
     seg.continuations = whole + std::uint32_t(u.x < seg.splitting - float(whole));
     if (seg.continuations > segment::max_continuations)
       seg.continuations = segment::max_continuations;
-    piece_walk walk(pieces, count, t0, seg.weight, seg.transmittance);
+    piece_walk walk(pieces, count, t0, seg.scattering_weight, seg.transmittance);
     for (std::uint32_t j = 0; j < seg.continuations; ++j) {
       const float uj = (float(j) + u.y) / float(seg.continuations);
       seg.distance[j] = walk.at(uj);

@@ -41,7 +41,7 @@ struct residual_splitting {
   float k = 1.0f;
   template <typename Segment>
   float operator()(const Segment& seg) const {
-    return k * seg.weight;
+    return k * seg.scattering_weight;
   }
 };
 // k = 1: roulette on the residual, s = W.
@@ -60,7 +60,7 @@ struct weight_window {
   }
   template <typename Segment>
   float operator()(const Segment& seg) const {
-    return k * seg.weight * factor();
+    return k * seg.scattering_weight * factor();
   }
 };
 
@@ -91,8 +91,9 @@ struct efficiency_splitting {
 
   template <typename Segment>
   float operator()(const Segment& seg) const {
-    if (seg.young < min_count) return seg.weight;  // the floor: young leaves keep learning
-    return factor(seg.weight, seg.predicted_m2);
+    if (seg.young < min_count)
+      return seg.scattering_weight;  // the floor: young leaves keep learning
+    return factor(seg.scattering_weight, seg.predicted_m2);
   }
 };
 
