@@ -98,8 +98,8 @@ class vertex_distribution {
     float pdf;            // p(ω_i) > 0
   };
 
-  // The cache form (the lobe form for ε = 1 under cv0), or, with a table that fits the leaf's
-  // shape, the product form. The lobe and the table must outlive the distribution.
+  // The cache form, or, with a table that fits the leaf's shape, the product form. The lobe and
+  // the table must outlive the distribution.
   vertex_distribution(leaf_view<Spectrum> leaf, const Lobe& lobe, const glm::vec3& wo,
                       float defensive, const lobe_table* table = nullptr)
       : vertex_distribution(
