@@ -76,19 +76,6 @@ inline bool parse_estimator(const std::string& s, estimator_kind& k) {
     return false;
   return true;
 }
-// The deep estimator's value: "auto" (unset) or an estimator's name; false if neither (the
-// integrator refuses kinds other than ray-cv and free-flight).
-inline bool parse_deep(const std::string& s, std::optional<estimator_kind>& deep) {
-  estimator_kind k = estimator_kind::ray_cv;
-  if (s == "auto")
-    deep.reset();
-  else if (parse_estimator(s, k))
-    deep = k;
-  else
-    return false;
-  return true;
-}
-
 struct integrator_settings {
   estimator_kind kind = estimator_kind::ray_cv;
   float optical_step = 0.3f;                 // ray-march step Δ·σ_t
@@ -142,7 +129,6 @@ class integrator {
   // staged recorder per thread any number of threads may call radiance() at once.
   integrator(const world& scene, const cache_type& cache, const integrator_settings& s)
       : scene_(scene),
-        cache_(cache),
         settings_(resolve(scene, s)),
         lights_(scene, s.nee),
         medium_(scene.medium()),
@@ -254,15 +240,14 @@ class integrator {
  private:
   extent trace_extent(const ray& r) const { return render::trace_extent(scene_, r); }
   float collision(const ray& r, const extent& e, smc::pcg32& rng) const {
-    return sample_collision(scene_, r, e, rng);
+    return medium_.sample_collision(r, e.t0, e.t1, rng);
   }
   // Distance ∝ σ e^{-σ t} on [0, len], with 1 - e^{-σ len} = one_minus_t.
   static float truncated_exp_sample(smc::pcg32& rng, float one_minus_t, float sigma) {
     return -std::log1p(-rng.next_float() * one_minus_t) / sigma;
   }
-  // The pieces of constant σ of the medium segment [e.t0, e.t1] (ray_estimator's input; one
-  // piece in a homogeneous medium); one buffer per thread, reused (no allocation once it has
-  // grown): begin() only reads it.
+  // The pieces of constant σ of a voxel medium's segment [e.t0, e.t1] (ray_estimator's input);
+  // one buffer per thread, reused (no allocation once it has grown): begin() only reads it.
   const std::vector<smc::medium_piece>& pieces(const ray& r, const extent& e) const {
     thread_local std::vector<smc::medium_piece> buffer;
     buffer.clear();
@@ -362,7 +347,6 @@ class integrator {
   static constexpr int kMaxRecursion = 256;
 
   const world& scene_;
-  const cache_type& cache_;
   integrator_settings settings_;
   lighting lights_;
   participating_medium medium_;

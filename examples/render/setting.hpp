@@ -168,18 +168,16 @@ setting auto_number(const char* name, field_of<std::optional<T>> f, T lo, T hi, 
   return e;
 }
 
-// One of names, mapped to values by parse (false: refused) and back by name_of.
+// One of the named values: each name sets its value; the get reads the value's (first) name.
 template <typename T>
-setting choice(const char* name, field_of<T> f, std::vector<std::string> names,
-               std::function<bool(const std::string&, T&)> parse,
-               std::function<std::string(const T&)> name_of, const char* help,
-               const char* example) {
+setting choice(const char* name, field_of<T> f, std::vector<std::pair<std::string, T>> options,
+               const char* help, const char* example) {
   setting e;
   e.name = name;
   std::string list, braces;
-  for (const auto& n : names) {
-    list += (list.empty() ? "" : " | ") + n;
-    braces += (braces.empty() ? "" : ",") + n;
+  for (const auto& o : options) {
+    list += (list.empty() ? "" : " | ") + o.first;
+    braces += (braces.empty() ? "" : ",") + o.first;
   }
   e.values = list;
   e.help = help;
@@ -187,13 +185,15 @@ setting choice(const char* name, field_of<T> f, std::vector<std::string> names,
   e.example = example;
   const std::string key = name, accepted = list;
   e.set = [=](render_settings& s, const std::string& v) {
-    bool listed = false;
-    for (const auto& n : names) listed = listed || n == v;
-    T x = f(s);
-    if (!listed || !parse(v, x)) refuse(key, v, accepted);
-    f(s) = x;
+    for (const auto& o : options)
+      if (o.first == v) return void(f(s) = o.second);
+    refuse(key, v, accepted);
   };
-  e.get = [=](const render_settings& s) { return name_of(read(s, f)); };
+  e.get = [=](const render_settings& s) {
+    for (const auto& o : options)
+      if (o.second == read(s, f)) return o.first;
+    return std::string("?");
+  };
   return e;
 }
 

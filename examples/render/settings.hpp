@@ -19,29 +19,29 @@ namespace render {
 inline const std::vector<setting>& settings_table() {
   using namespace detail;
   using S = render_settings;
-  static const std::vector<std::string> strategies{"mc",      "is0_cv0", "is0_cv1", "is0_cv2",
-                                                   "is1_cv0", "is1_cv1", "is1_cv2", "auto"};
+  using E = estimator_kind;
+  using strategy_name = std::optional<std::string>;
+  static const auto strategies = [] {
+    std::vector<std::pair<std::string, strategy_name>> v;
+    for (const char* n : {"mc", "is0_cv0", "is0_cv1", "is0_cv2", "is1_cv0", "is1_cv1", "is1_cv2"})
+      v.emplace_back(n, n);
+    v.emplace_back("auto", std::nullopt);
+    return v;
+  }();
   static const std::vector<setting> table = {
-      choice<std::optional<std::string>>(
-          "strategy", [](S& s) -> std::optional<std::string>& { return s.strategy; }, strategies,
-          [](const std::string& v, std::optional<std::string>& x) {
-            x = v == "auto" ? std::nullopt : std::optional<std::string>(v);
-            return true;
-          },
-          [](const std::optional<std::string>& x) { return x ? *x : std::string("auto"); },
+      choice<strategy_name>(
+          "strategy", [](S& s) -> strategy_name& { return s.strategy; }, strategies,
           "mc (= is0_cv0) or is{0,1}_cv{0,1,2} (bdpt: mc, the default)", "is0_cv2"),
-      choice<estimator_kind>(
-          "estimator", [](S& s) -> estimator_kind& { return s.options.integrator.kind; },
-          {"free-flight", "ray-march", "ray-cv", "bdpt"}, parse_estimator,
-          [](const estimator_kind& k) { return std::string(estimator_name(k)); },
+      choice<E>(
+          "estimator", [](S& s) -> E& { return s.options.integrator.kind; },
+          {{"free-flight", E::free_flight},
+           {"ray-march", E::ray_march},
+           {"ray-cv", E::ray_cv},
+           {"bdpt", E::bdpt}},
           "free-flight | ray-march | ray-cv | bdpt (bidirectional, no cache)", "free-flight"),
-      choice<std::optional<estimator_kind>>(
-          "deep-estimator",
-          [](S& s) -> std::optional<estimator_kind>& { return s.options.integrator.deep; },
-          {"auto", "ray-cv", "free-flight"}, parse_deep,
-          [](const std::optional<estimator_kind>& k) {
-            return k ? std::string(estimator_name(*k)) : std::string("auto");
-          },
+      choice<std::optional<E>>(
+          "deep-estimator", [](S& s) -> std::optional<E>& { return s.options.integrator.deep; },
+          {{"auto", std::nullopt}, {"ray-cv", E::ray_cv}, {"free-flight", E::free_flight}},
           "ray-cv: the estimator below the camera segment, ray-cv | free-flight (default "
           "auto: free-flight in a voxel medium, ray-cv otherwise)",
           "ray-cv"),
@@ -62,14 +62,7 @@ inline const std::vector<setting>& settings_table() {
           false, -1, "ray-cv: the octree level G' reads (-1 or auto: the leaves)", "2"),
       choice<splitting_kind>(
           "splitting", [](S& s) -> splitting_kind& { return s.options.integrator.splitting; },
-          {"roulette", "efficiency"},
-          [](const std::string& v, splitting_kind& k) {
-            k = v == "efficiency" ? splitting_kind::efficiency : splitting_kind::roulette;
-            return true;
-          },
-          [](const splitting_kind& k) {
-            return std::string(k == splitting_kind::efficiency ? "efficiency" : "roulette");
-          },
+          {{"roulette", splitting_kind::roulette}, {"efficiency", splitting_kind::efficiency}},
           "ray-cv continuations: roulette (s = W) | efficiency (EARS-style, from the "
           "leaves' residual moments and each pixel's variance and cost)",
           "efficiency"),
@@ -156,14 +149,7 @@ inline const std::vector<setting>& settings_table() {
       }(),
       choice<learning_mode>(
           "learning", [](S& s) -> learning_mode& { return s.options.learning; },
-          {"staged", "immediate"},
-          [](const std::string& v, learning_mode& m) {
-            m = v == "immediate" ? learning_mode::immediate : learning_mode::staged;
-            return true;
-          },
-          [](const learning_mode& m) {
-            return std::string(m == learning_mode::immediate ? "immediate" : "staged");
-          },
+          {{"staged", learning_mode::staged}, {"immediate", learning_mode::immediate}},
           "staged (any thread count, reproducible) | immediate (paper-exact, 1 thread)",
           "immediate"),
       number<int>(

@@ -58,6 +58,13 @@ float mean_square(const Spectrum& v) {
                                                        : std::numeric_limits<float>::max();
 }
 
+// The record of sample s (a vertex or step sample with a hint) for the traced L, whose estimate
+// left `residual` (the leaf learns its mean square).
+template <typename Sample, typename Spectrum>
+cache_record<Spectrum> record_of(const Sample& s, const Spectrum& L, const Spectrum& residual) {
+  return {s.position, s.wi, L, s.hint, mean_square(residual)};
+}
+
 // finish() = record() + value(), shared by the estimators (CRTP: value() is the derived's).
 template <typename Derived, typename Strategy, typename Spectrum>
 class recording_estimator {
@@ -77,8 +84,7 @@ class recording_estimator {
     if constexpr (Strategy::uses_cache) {
       if (!s.hint) return;
       const Spectrum residual = static_cast<const Derived&>(*this).value(s, L) - s.G;
-      rec.template record<Strategy::control_variate>(
-          cache_record<Spectrum>{s.position, s.wi, L, s.hint, mean_square(residual)});
+      rec.template record<Strategy::control_variate>(record_of(s, L, residual));
     }
   }
 };
@@ -136,7 +142,6 @@ class inscatter_estimator
     : public detail::recording_estimator<inscatter_estimator<Strategy, Spectrum>, Strategy,
                                          Spectrum> {
  public:
-  using cache_type = radiance_cache<Spectrum>;
   using sample = vertex_sample<Spectrum>;
   template <typename Phase>
   using distribution_type = vertex_distribution<Strategy, Spectrum, Phase>;
@@ -252,7 +257,6 @@ template <typename Strategy, typename Spectrum = glm::vec3>
 class step_estimator
     : public detail::recording_estimator<step_estimator<Strategy, Spectrum>, Strategy, Spectrum> {
  public:
-  using cache_type = radiance_cache<Spectrum>;
   using sample = step_sample<Spectrum>;
   static constexpr cv_order order = Strategy::control_variate;
 

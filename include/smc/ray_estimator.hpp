@@ -101,7 +101,6 @@ struct ray_continuation {
 template <typename Strategy, typename Spectrum = glm::vec3>
 class ray_estimator {
  public:
-  using cache_type = radiance_cache<Spectrum>;
   using segment = ray_segment<Spectrum>;
   using continuation = ray_continuation<Spectrum>;
   template <typename Phase>
@@ -279,11 +278,8 @@ class ray_estimator {
       return spectrum_traits<Spectrum>::zero();
     }
     const Spectrum residual = c.scatter.value(L) - c.g_prime;
-    if constexpr (Strategy::uses_cache) {
-      const auto& s = c.scatter;
-      rec.template record<Strategy::control_variate>(
-          cache_record<Spectrum>{s.position, s.wi, L, s.hint, detail::mean_square(residual)});
-    }
+    if constexpr (Strategy::uses_cache)
+      rec.template record<Strategy::control_variate>(detail::record_of(c.scatter, L, residual));
     return scale(residual, c.continuation_weight);
   }
 

@@ -43,7 +43,6 @@ template <typename Strategy, typename Spectrum = glm::vec3>
 class surface_estimator : public detail::recording_estimator<surface_estimator<Strategy, Spectrum>,
                                                              Strategy, Spectrum> {
  public:
-  using cache_type = radiance_cache<Spectrum>;
   using sample = vertex_sample<Spectrum>;
   using distribution_type = vertex_distribution<Strategy, Spectrum, surface_lobe>;
   static constexpr float default_surface_defensive = 0.3f;
