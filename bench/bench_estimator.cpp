@@ -2,8 +2,8 @@
 // are at octree depth 4, 5 or 6 (512, 2048, 8192 cells), for is0_cv0 (no cache), is1_cv2 and
 // is1_cv2 with the defensive mixture: with immediate learning (the record applied at once,
 // the snapshot refreshed), and staged (the record buffered, the merge of every 4096 records
-// included in the time). Also the ray-marching step, one ray-cv segment (begin, one
-// continuation, finish; staged) and the point lookup alone.
+// included in the time); the phase-aware forms at g = 0.6. Also the ray-marching step, one ray-cv
+// segment (begin, one continuation, finish; staged) and the point lookup alone.
 //
 //   build/release/bench/smc-bench-estimator --benchmark_out=est.json --benchmark_out_format=json
 #include "smc/estimator.hpp"
@@ -107,6 +107,41 @@ void BM_inscatter_vertex_staged(benchmark::State& state) {
   state.counters["record_bytes"] = double(sizeof(staged_record<glm::vec3>));
 }
 
+// begin + finish of is1_cv2 at HG g = 0.6, staged (merges and the snapshot rebuilds with the
+// leaves' projections inside the timing), by how the vertex follows Φ: 0 the paper's control
+// variate and sampling (no phase awareness), 1 the product form (O(cells)), 2 the harmonic
+// form (O(1)); docs/performance.md, "The harmonic control variate".
+template <int Method>
+void BM_phase_aware_vertex_staged(benchmark::State& state) {
+  const auto depth = std::uint32_t(state.range(0));
+  auto cache = trained_cache(depth);
+  cache.set_harmonics(Method == 2);
+  const inscatter_estimator<is1_cv2> est(
+      cache, default_defensive, Method != 0,
+      Method == 2 ? phase_method::harmonic : phase_method::product);
+  std::vector<staged_recorder<glm::vec3>> rec(1);
+  rec[0].reserve(4096);
+  const henyey_greenstein phase(0.6f);
+  pcg32 rng(2, 2);
+  const float size = 2.0f / float(1u << depth) * 2.0f;
+  std::vector<glm::vec3> points(4096), us(4096), wos(4096);
+  for (auto& p : points) p = region_point(rng, size);
+  for (auto& u : us) u = {rng.next_float(), rng.next_float(), rng.next_float()};
+  for (auto& w : wos) w = sample_uniform_sphere({rng.next_float(), rng.next_float()});
+  std::size_t i = 0;
+  rec[0].begin_path(0);
+  for (auto _ : state) {
+    const std::size_t j = i++ & 4095;
+    const auto s = est.begin(points[j], wos[j], phase, us[j]);
+    benchmark::DoNotOptimize(est.finish(s, field(s.direction()), rec[0]));
+    if (j == 4095) {
+      merge_stage(cache, rec);
+      rec[0].begin_path(i);
+    }
+  }
+  state.counters["leaf_cells"] = double(cache.leaf(cache.leaf_at(points[0])).cells());
+}
+
 // One ray-cv segment through the trained region: begin (4 knots, s = 1: one continuation),
 // scatter, finish into a staged recorder, the merges inside the timing.
 void BM_ray_segment_staged(benchmark::State& state) {
@@ -190,6 +225,9 @@ BENCHMARK_TEMPLATE(BM_inscatter_vertex, is1_cv2)->Args({4, 10})->Args({6, 10});
 BENCHMARK_TEMPLATE(BM_inscatter_vertex, is0_cv2)->Args({4, 0});
 BENCHMARK_TEMPLATE(BM_inscatter_vertex_staged, is1_cv2)->Args({4, 10})->Args({6, 10});
 BENCHMARK_TEMPLATE(BM_inscatter_vertex_staged, is0_cv0)->Args({4, 0});
+BENCHMARK_TEMPLATE(BM_phase_aware_vertex_staged, 0)->Arg(4)->Arg(5);
+BENCHMARK_TEMPLATE(BM_phase_aware_vertex_staged, 1)->Arg(4)->Arg(5);
+BENCHMARK_TEMPLATE(BM_phase_aware_vertex_staged, 2)->Arg(4)->Arg(5);
 BENCHMARK(BM_ray_segment_staged)->Arg(4)->Arg(6);
 BENCHMARK(BM_step_vertex)->Arg(4)->Arg(6);
 BENCHMARK_TEMPLATE(BM_lookup, true)->Arg(4)->Arg(6);

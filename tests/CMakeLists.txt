@@ -14,6 +14,7 @@ set(SMC_TESTS
   test_directional_cache
   test_octree
   test_phase
+  test_spherical_harmonics
   test_radiance_cache
   test_estimator
   test_vertex_distribution

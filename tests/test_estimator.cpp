@@ -48,9 +48,11 @@ template <typename Strategy, typename Phase>
 batch_stat run_inscatter(field_kind f, const Phase& phase, const glm::vec3& wo, int n,
                          std::uint64_t seed, float defensive, const glm::dvec3& exact,
                          float noise = 1.0f, bool fixed_point = false, int stage = 0,
-                         bool phase_aware = false) {
-  radiance_cache<glm::vec3> cache(test_config());
-  const inscatter_estimator<Strategy> est(cache, defensive, phase_aware);
+                         bool phase_aware = false, phase_method method = phase_method::product) {
+  radiance_cache_config cfg = test_config();
+  cfg.harmonics = phase_aware && method == phase_method::harmonic;
+  radiance_cache<glm::vec3> cache(cfg);
+  const inscatter_estimator<Strategy> est(cache, defensive, phase_aware, method);
   immediate_recorder<> rec(cache);
   std::vector<staged_recorder<glm::vec3>> staged(1);  // stage > 0: merge every `stage` estimates
   pcg32 rng(seed, 11);
@@ -90,15 +92,20 @@ template <typename Strategy>
 void check_inscatter_unbiased(std::uint64_t seed) {
   const glm::vec3 wo = glm::normalize(glm::vec3(0.2f, -0.6f, 0.5f));
   const isotropic_phase iso;
-  const henyey_greenstein fwd(0.3f), back(-0.3f), strong(0.6f);
+  const henyey_greenstein fwd(0.3f), back(-0.3f), strong(0.6f), sharp(0.9f);
+  const double_henyey_greenstein dhg(0.85f, -0.4f, 0.8f);
+  std::vector<float> table(33);
+  for (int i = 0; i <= 32; ++i) table[std::size_t(i)] = 0.1f + std::pow(float(i) / 32.0f, 8.0f);
+  const tabulated_phase tab(table);
   for (field_kind f : {field_kind::smooth, field_kind::lobe, field_kind::hemisphere}) {
     auto check = [&](const auto& phase, const char* phase_name, float defensive, int stage = 0,
-                     bool phase_aware = false) {
+                     bool phase_aware = false, phase_method method = phase_method::product) {
       const glm::dvec3 exact = smc_test::exact_integral(f, phase, wo);
       const auto stat = run_inscatter<Strategy>(f, phase, wo, 100000, seed++, defensive, exact,
-                                                1.0f, false, stage, phase_aware);
+                                                1.0f, false, stage, phase_aware, method);
       INFO(Strategy::name() << " " << smc_test::field_name(f) << " " << phase_name << " eps "
-                            << defensive << (phase_aware ? " phase-aware" : "") << ": bias "
+                            << defensive << (phase_aware ? " phase-aware" : "")
+                            << (method == phase_method::harmonic ? " harmonic" : "") << ": bias "
                             << stat.mean() << " se " << stat.standard_error());
       CHECK(std::abs(stat.mean()) <= kBatchZ * stat.standard_error());
     };
@@ -109,6 +116,11 @@ void check_inscatter_unbiased(std::uint64_t seed) {
     check(fwd, "HG +0.3 staged (stages of 1000)", 0.0f, 1000);
     check(strong, "HG +0.6", 0.1f, 0, true);
     check(back, "HG -0.3", 0.0f, 1000, true);
+    const auto H = phase_method::harmonic;
+    check(sharp, "HG +0.9", 0.1f, 0, true, H);
+    check(back, "HG -0.3", 0.0f, 1000, true, H);
+    check(dhg, "double HG", 0.1f, 0, true, H);
+    check(tab, "tabulated", 0.1f, 1000, true, H);
   }
 }
 
@@ -158,47 +170,57 @@ TEMPLATE_TEST_CASE("ray-marching step estimates are unbiased for the discretised
   }
 }
 
-// The phase-aware control variate's g(ω) = c_k·Φ(ω_o, ω_k) has integral G: E[g/p] = G under
-// the view's own sampling (z), and it lowers the variance where g̃/4π ignores a strong phase.
-TEST_CASE("the phase-aware control variate is exact and helps at g = 0.6", "[estimator]") {
-  const henyey_greenstein hg(0.6f);
+// The phase-aware control variates (product: g = c_k·Φ(ω_o, ω_k); harmonic) have integral G:
+// E[g/p] = G under the view's own sampling (z), and they lower the variance where g̃/4π ignores
+// a strong phase (the smooth field, learned at one point, estimated there without recording).
+TEST_CASE("the phase-aware control variates are exact and help at g = 0.6 and 0.9", "[estimator]") {
   const glm::vec3 wo = glm::normalize(glm::vec3(0.2f, -0.6f, 0.5f));
-  const glm::dvec3 exact = smc_test::exact_integral(field_kind::smooth, hg, wo);
-  // learn at one point, then estimate there without recording: per-sample g/p against G
-  radiance_cache<glm::vec3> cache(test_config());
-  const inscatter_estimator<is1_cv2> aware(cache, 0.1f, true), plain(cache, 0.1f);
-  REQUIRE(aware.phase_aware());
+  radiance_cache_config cfg = test_config();
+  cfg.harmonics = true;
+  radiance_cache<glm::vec3> cache(cfg);
+  const inscatter_estimator<is1_cv2> plain(cache, 0.1f);
   REQUIRE_FALSE(plain.phase_aware());
   immediate_recorder<> rec(cache);
   pcg32 rng(77, 5);
   const glm::vec3 x(0.1f, 0.2f, 0.3f);
+  const henyey_greenstein learn(0.6f);
   for (int i = 0; i < 20000; ++i) {
-    const auto s = plain.begin(x, wo, hg, {rng.next_float(), rng.next_float(), rng.next_float()});
+    const auto s =
+        plain.begin(x, wo, learn, {rng.next_float(), rng.next_float(), rng.next_float()});
     plain.finish(s, smc_test::field(field_kind::smooth, s.direction()), rec);
   }
-  double sum = 0.0, sum2 = 0.0, G = 0.0;
-  double var_aware = 0.0, var_plain = 0.0, m_aware = 0.0;
-  const int n = 200000;
-  for (int i = 0; i < n; ++i) {
-    const glm::vec3 u{rng.next_float(), rng.next_float(), rng.next_float()};
-    const auto a = aware.begin(x, wo, hg, u), b = plain.begin(x, wo, hg, u);
-    const double w = double(a.g.y) / double(a.pdf);
-    sum += w;
-    sum2 += w * w;
-    G = double(a.G.y);
-    const glm::vec3 L = smc_test::field(field_kind::smooth, a.direction());
-    const double ea = double(aware.value(a, L).y) - exact.y,
-                 eb = double(plain.value(b, L).y) - exact.y;
-    m_aware += ea / n;
-    var_aware += ea * ea / n;
-    var_plain += eb * eb / n;
-  }
-  const double mean = sum / n, se = std::sqrt(std::max(sum2 / n - mean * mean, 1e-30) / n);
-  INFO("E[g/p] " << mean << " +- " << se << " G " << G);
-  CHECK(std::abs(mean - G) <= smc_test::z_threshold * se);
-  INFO("mse phase-aware " << var_aware << " plain " << var_plain);
-  CHECK(std::abs(m_aware) <= smc_test::z_threshold * std::sqrt(var_aware / n));
-  CHECK(var_aware < 0.2 * var_plain);  // measured 84x lower
+  for (const phase_method method : {phase_method::product, phase_method::harmonic})
+    for (const float g : {0.6f, 0.9f}) {
+      const henyey_greenstein hg(g);
+      const glm::dvec3 exact = smc_test::exact_integral(field_kind::smooth, hg, wo);
+      const inscatter_estimator<is1_cv2> aware(cache, 0.1f, true, method);
+      REQUIRE(aware.phase_aware());
+      double sum = 0.0, sum2 = 0.0, G = 0.0;
+      double var_aware = 0.0, var_plain = 0.0, m_aware = 0.0;
+      const int n = 200000;
+      for (int i = 0; i < n; ++i) {
+        const glm::vec3 u{rng.next_float(), rng.next_float(), rng.next_float()};
+        const auto a = aware.begin(x, wo, hg, u), b = plain.begin(x, wo, hg, u);
+        const double w = double(a.g.y) / double(a.pdf);
+        sum += w;
+        sum2 += w * w;
+        G = double(a.G.y);
+        const glm::vec3 L = smc_test::field(field_kind::smooth, a.direction());
+        const double ea = double(aware.value(a, L).y) - exact.y,
+                     eb = double(plain.value(b, L).y) - exact.y;
+        m_aware += ea / n;
+        var_aware += ea * ea / n;
+        var_plain += eb * eb / n;
+      }
+      const double mean = sum / n, se = std::sqrt(std::max(sum2 / n - mean * mean, 1e-30) / n);
+      INFO((method == phase_method::harmonic ? "harmonic" : "product") << " g " << g);
+      INFO("E[g/p] " << mean << " +- " << se << " G " << G);
+      CHECK(std::abs(mean - G) <= smc_test::z_threshold * se);
+      INFO("mse phase-aware " << var_aware << " plain " << var_plain);
+      CHECK(std::abs(m_aware) <= smc_test::z_threshold * std::sqrt(var_aware / n));
+      CHECK(var_aware < 0.2 * var_plain);
+      WARN("ratio " << var_plain / var_aware);
+    }
 }
 
 TEST_CASE("negative deeper estimates are used as they are, and stay unbiased", "[estimator]") {

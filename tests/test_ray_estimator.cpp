@@ -72,7 +72,9 @@ batch_stat run(const medium& m, const aabb& cache_bounds, const ray_cv_config& r
                int n, std::uint64_t seed, field_kind f = field_kind::smooth,
                const Phase& phase = Phase{}, const glm::vec3* dir = nullptr,
                bool phase_in_begin = true) {
-  radiance_cache<glm::vec3> cache(config(cache_bounds));
+  radiance_cache_config cfg = config(cache_bounds);
+  cfg.harmonics = rc.phase_aware && rc.method == phase_method::harmonic;
+  radiance_cache<glm::vec3> cache(cfg);
   const ray_estimator<Strategy> est(cache, rc);
   immediate_recorder<> rec(cache);
   const glm::dvec3 behind(0.3, 0.5, 0.7);
@@ -138,24 +140,31 @@ TEMPLATE_TEST_CASE("ray estimates are unbiased for homogeneous and piecewise med
   }
 }
 
-// The phase-aware control variates (in-scatter c_k·Φ(ω_o, ω_k), knots from phase-weighted leaf
-// integrals) with a strong forward phase: unbiased for every strategy.
-TEMPLATE_TEST_CASE("phase-aware ray estimates are unbiased at g = 0.6", "[ray_estimator]", is0_cv0,
-                   is0_cv2, is1_cv0, is1_cv1, is1_cv2) {
+// The phase-aware control variates (product: in-scatter c_k·Φ(ω_o, ω_k), knots from
+// phase-weighted leaf integrals; harmonic: Funk-Hecke at vertices and knots) with strong
+// forward phases: unbiased for every strategy.
+TEMPLATE_TEST_CASE("phase-aware ray estimates are unbiased at g = 0.6 and 0.9", "[ray_estimator]",
+                   is0_cv0, is0_cv2, is1_cv0, is1_cv1, is1_cv2) {
   const aabb box{glm::vec3(-1.0f), glm::vec3(1.0f)};
-  const henyey_greenstein hg(0.6f);
+  const henyey_greenstein hg(0.6f), sharp(0.9f);
   const glm::vec3 d = glm::normalize(glm::vec3(1.0f, 0.15f, -0.1f));
   std::uint64_t seed = 400;
-  for (const medium& m : {homogeneous(), pieces()}) {
-    ray_cv_config rc;
-    rc.phase_aware = true;
-    INFO(TestType::name() << " pieces " << m.pieces.size());
-    CHECK_UNBIASED(
-        (run<TestType>(m, box, rc, residual_roulette{}, 40000, seed++, field_kind::lobe, hg, &d)));
-    // begin() without the phase (its Φ table then holds the isotropic phase): still unbiased
-    CHECK_UNBIASED((run<TestType>(m, box, rc, residual_roulette{}, 40000, seed++, field_kind::lobe,
-                                  hg, &d, false)));
-  }
+  for (const phase_method method : {phase_method::product, phase_method::harmonic})
+    for (const medium& m : {homogeneous(), pieces()}) {
+      ray_cv_config rc;
+      rc.phase_aware = true;
+      rc.method = method;
+      INFO(TestType::name() << " pieces " << m.pieces.size()
+                            << (method == phase_method::harmonic ? " harmonic" : " product"));
+      CHECK_UNBIASED((
+          run<TestType>(m, box, rc, residual_roulette{}, 40000, seed++, field_kind::lobe, hg, &d)));
+      // begin() without the phase (the isotropic phase's table or moments): still unbiased
+      CHECK_UNBIASED((run<TestType>(m, box, rc, residual_roulette{}, 40000, seed++,
+                                    field_kind::lobe, hg, &d, false)));
+      if (method == phase_method::harmonic)
+        CHECK_UNBIASED((run<TestType>(m, box, rc, residual_roulette{}, 40000, seed++,
+                                      field_kind::lobe, sharp, &d)));
+    }
 }
 
 TEST_CASE("ray estimates are unbiased when the cache's bounds differ from the medium's",

@@ -10,6 +10,7 @@
 #include <catch2/catch.hpp>
 
 #include <cmath>
+#include <type_traits>
 #include <vector>
 
 using namespace smc;
@@ -21,6 +22,7 @@ radiance_cache_config test_config() {
   radiance_cache_config c;
   c.threshold = 32.0;
   c.max_depth = 3;
+  c.harmonics = true;  // for the harmonic form (the others do not read them)
   return c;
 }
 
@@ -150,6 +152,52 @@ TEST_CASE("each form's control variate integrates to its G, and pdf matches samp
     lobe_table other;
     other.fill(centres, grid_shape{2, 1}, lobe, wo);
     CHECK(S(leaf, lobe, wo, 0.3f, &other).form() == vertex_form::cache);
+  }
+  SECTION("harmonic: G by Funk-Hecke, for HG, a double HG and a tabulated phase") {
+    REQUIRE(leaf.harmonics() != nullptr);
+    const henyey_greenstein hg9(0.9f), back(-0.3f);
+    const double_henyey_greenstein dhg(0.85f, -0.3f, 0.8f);
+    std::vector<float> v(33);
+    for (int i = 0; i <= 32; ++i) v[std::size_t(i)] = 0.2f + std::pow(float(i) / 32.0f, 6.0f);
+    const tabulated_phase tab(v);
+    auto run = [&](const auto& ph, const char* name) {
+      INFO(name);
+      using P = std::decay_t<decltype(ph)>;
+      const vertex_distribution<is1_cv2, glm::vec3, P> d(leaf, ph, wo, 0.1f, vertex_form::harmonic,
+                                                         nullptr);
+      REQUIRE(d.form() == vertex_form::harmonic);
+      CHECK(d.defensive() >= 0.1f);
+      check_control_and_pdf(d, rng, 400000);
+      const vertex_distribution<is0_cv1, glm::vec3, P> is0(leaf, ph, wo, 0.1f,
+                                                           vertex_form::harmonic, nullptr);
+      CHECK(is0.defensive() == 1.0f);
+      check_control_and_pdf(is0, rng, 200000);
+      const vertex_distribution<is1_cv0, glm::vec3, P> cv0(leaf, ph, wo, 0.1f,
+                                                           vertex_form::harmonic, nullptr);
+      CHECK(cv0.integral() == glm::vec3(0.0f));
+      check_control_and_pdf(cv0, rng, 200000);
+    };
+    run(hg, "HG 0.6");
+    run(hg9, "HG 0.9");
+    run(back, "HG -0.3");
+    run(dhg, "double HG");
+    run(tab, "tabulated");
+    // a lobe without moments, or a leaf without harmonics: the cache form
+    struct plain_lobe {
+      float eval(const glm::vec3&, const glm::vec3&) const { return inv_four_pi; }
+      float pdf(const glm::vec3&, const glm::vec3&) const { return inv_four_pi; }
+      phase_sample sample(const glm::vec3&, const glm::vec2& u) const {
+        return {sample_uniform_sphere(u), inv_four_pi};
+      }
+    } const pl;
+    CHECK(vertex_distribution<is1_cv2, glm::vec3, plain_lobe>(leaf, pl, wo, 0.1f,
+                                                              vertex_form::harmonic, nullptr)
+              .form() == vertex_form::cache);
+    radiance_cache_config off = test_config();
+    off.harmonics = false;
+    radiance_cache<glm::vec3> bare(off);
+    CHECK(D(bare.view(x), hg, wo, 0.1f, vertex_form::harmonic, nullptr).form() ==
+          vertex_form::cache);
   }
   SECTION("lobe: no control variate, the lobe's density") {
     const S d(leaf, lobe, wo, 0.3f, vertex_form::lobe, nullptr);

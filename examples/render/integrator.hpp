@@ -99,10 +99,12 @@ struct integrator_settings {
   // surfaces: ε of the mixture (1 - ε)·p_cache + ε·p_cosine (bounds the weight by ρ/ε)
   float surface_defensive = 0.3f;
   bool nee = false;  // next-event estimation of the emitters, MIS (balance) with the tracing
-  // the in-scatter estimates' control variate c_k·Φ(ω_o, ω_k) and is1's product sampling
-  // q_k·Φ_k (smc::inscatter_estimator; method.md, "Anisotropy"); unset: on iff the medium's
-  // phase function is anisotropic (g ≠ 0)
+  // a control variate and is1 sampling that follow the phase function (smc::inscatter_estimator;
+  // method.md, "Anisotropy"); unset: on iff the medium's phase function is anisotropic (g ≠ 0)
   std::optional<bool> phase_aware;
+  // and how: harmonic (O(1) per vertex; the cache keeps its leaves' harmonics) or product
+  // (the cell-constant c_k·Φ_k and q_k·Φ_k sampling, O(cells))
+  smc::phase_method phase_method = smc::phase_method::harmonic;
   // free flight: from this many collisions on, Russian roulette (continue with probability α)
   // ends paths that only absorption would end (a closed room)
   int roulette_depth = 8;
@@ -133,7 +135,7 @@ class integrator {
         lights_(scene, s.nee),
         medium_(scene.medium()),
         phase_(scene.anisotropy),
-        inscatter_(cache, s.defensive, *settings_.phase_aware),
+        inscatter_(cache, s.defensive, *settings_.phase_aware, s.phase_method),
         surface_(cache, s.surface_defensive),
         step_(cache, s.defensive),
         ray_(cache, ray_config(settings_)),
@@ -210,6 +212,7 @@ class integrator {
     smc::ray_cv_config c;
     c.defensive = s.defensive;
     c.phase_aware = s.phase_aware.value_or(false);
+    c.method = s.phase_method;
     const int knots = deep && s.deep_knots > 0 ? s.deep_knots : s.knots;
     c.g_prime = knots > 0 ? smc::ray_cv_config::g_prime_kind::knots
                           : smc::ray_cv_config::g_prime_kind::octree;

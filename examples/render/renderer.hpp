@@ -103,6 +103,9 @@ class render_session {
       uses_cache_ = S::uses_cache;
       auto integ = std::make_shared<integrator<S>>(scene_, *cache_, opt_.integrator);
       resolved_ = integ->settings();
+      // the harmonic control variate reads the leaves' projections (smc::radiance_cache_config)
+      cache_->set_harmonics(S::uses_cache && resolved_.phase_aware.value_or(false) &&
+                            resolved_.phase_method == smc::phase_method::harmonic);
       trace_ = [this, integ](const ray& r, smc::pcg32& rng, path_stats& st, int thread,
                              std::uint64_t key, const pixel_guide& guide) {
         if (opt_.learning == learning_mode::immediate) {

@@ -49,6 +49,8 @@ struct medium_phase {
   smc::phase_sample sample(const glm::vec3& wo, const glm::vec2& u) const {
     return isotropic ? smc::isotropic_phase{}.sample(wo, u) : hg.sample(wo, u);
   }
+  // the zonal form the harmonic control variate needs (smc::zonal_moments)
+  smc::zonal_moments moments(const glm::vec3& wo) const { return hg.moments(wo); }
 };
 
 // A directional light (the sun) reached only by next-event estimation: radiance `radiance`

@@ -111,9 +111,16 @@ inline const std::vector<setting>& settings_table() {
       auto_flag(
           "phase-aware",
           [](S& s) -> std::optional<bool>& { return s.options.integrator.phase_aware; },
-          "control variates c_k x phase(w_k) and is1 sampling of q_k x "
-          "phase(w_k) (default: on iff the medium is anisotropic)",
+          "control variates and is1 sampling that follow the phase function (--phase-method; "
+          "default: on iff the medium is anisotropic)",
           "the paper's control variate and sampling"),
+      choice<smc::phase_method>(
+          "phase-method",
+          [](S& s) -> smc::phase_method& { return s.options.integrator.phase_method; },
+          {{"harmonic", smc::phase_method::harmonic}, {"product", smc::phase_method::product}},
+          "phase-aware: harmonic (spherical harmonics convolved with the phase, O(1) per vertex) | "
+          "product (cell-constant c_k x phase(w_k), q_k x phase(w_k) sampling, O(cells))",
+          "product"),
       flag(
           "nee", [](S& s) -> bool& { return s.options.integrator.nee; },
           "next-event estimation of the emitters (MIS, balance heuristic); free-flight and "

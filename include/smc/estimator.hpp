@@ -137,6 +137,9 @@ auto sample_vertex(const glm::vec3& x, const Distribution& d, const glm::vec3& u
                                  record_hint<Spectrum>{l.node(), l.shape(), r.cell, cached}};
 }
 
+// How a phase-aware estimator follows Φ (inscatter_estimator).
+enum class phase_method { harmonic, product };
+
 template <typename Strategy, typename Spectrum = glm::vec3>
 class inscatter_estimator
     : public detail::recording_estimator<inscatter_estimator<Strategy, Spectrum>, Strategy,
@@ -147,41 +150,61 @@ class inscatter_estimator
   using distribution_type = vertex_distribution<Strategy, Spectrum, Phase>;
   static constexpr cv_order order = Strategy::control_variate;
 
-  // phase_aware (beyond the paper; docs/method.md, "Anisotropy"): the product form of the
-  // vertex distribution (vertex_distribution.hpp): the cell-constant g = c_k·Φ(ω_o, ω_k), exact
-  // for any phase function and close to f = L·Φ where the paper's g = g̃/4π ignores Φ, and is1
-  // samples the product q_k·Φ_k. O(N) per vertex; leaves of more than max_cv_cells cells (at
-  // most lobe_table::capacity) or of non-power-of-two shapes keep the cache form. Off for
-  // is0_cv0 (no cache).
+  // phase_aware (beyond the paper; docs/method.md, "Anisotropy"): a control variate and a
+  // sampling density that follow Φ (vertex_distribution.hpp):
+  //   harmonic (the default): O(1) per vertex, for a zonal lobe (moments()) in a cache that
+  //     keeps its leaves' harmonics (radiance_cache_config::harmonics); elsewhere the product;
+  //   product: the cell-constant g = c_k·Φ(ω_o, ω_k) and is1 sampling of q_k·Φ_k, O(N) per
+  //     vertex; leaves of more than max_cv_cells cells (at most lobe_table::capacity) or of
+  //     non-power-of-two shapes keep the cache form.
+  // Off for is0_cv0 (no cache).
   explicit inscatter_estimator(cache_query<Spectrum> cache, float defensive = default_defensive,
                                bool phase_aware = false,
+                               phase_method method = phase_method::harmonic,
                                std::uint32_t max_cv_cells = lobe_table::capacity)
       : cache_(cache),
         eps_(detail::clamp_defensive(defensive)),
+        harmonic_(phase_aware && Strategy::uses_cache && method == phase_method::harmonic),
         centres_(phase_aware && Strategy::uses_cache
                      ? (max_cv_cells < lobe_table::capacity ? max_cv_cells : lobe_table::capacity)
                      : 0) {}
-
   float defensive() const { return eps_; }
   bool phase_aware() const { return centres_.find({1, 1}) != nullptr; }
+  phase_method method() const { return harmonic_ ? phase_method::harmonic : phase_method::product; }
   // The cell centres of the product form (empty unless phase_aware()).
   const cell_centre_table& centres() const { return centres_; }
-
-  // The vertex at x, ω_o (one leaf lookup) in the cache form. The phase must outlive it.
+  // The vertex at x, ω_o (one leaf lookup): the cache form, or phase-aware the harmonic form
+  // where it applies. The phase must outlive it.
   template <typename Phase>
   distribution_type<Phase> distribution(const glm::vec3& x, const glm::vec3& wo,
                                         const Phase& phase) const {
-    return distribution_type<Phase>(cache_.view(x), phase, wo, eps_);
+    return distribution_type<Phase>(cache_.view(x), phase, wo, eps_,
+                                    harmonic_ ? vertex_form::harmonic : vertex_form::cache,
+                                    nullptr);
   }
-  // The same, phase-aware: fills `table` with Φ(ω_o, ·) at the leaf's cell centres, the
-  // product form's (made empty, and the cache form used, if not phase-aware or the shape is
-  // not tabulated). The table must outlive the distribution.
+  // The same, phase-aware: the harmonic form where it applies, else the product form, for which
+  // `table` receives Φ(ω_o, ·) at the leaf's cell centres (made empty, and the cache form used,
+  // if not phase-aware or the shape is not tabulated). The table must outlive the distribution.
   template <typename Phase>
   distribution_type<Phase> distribution(const glm::vec3& x, const glm::vec3& wo, const Phase& phase,
                                         lobe_table& table) const {
     const leaf_view<Spectrum> l = cache_.view(x);
-    table.fill(centres_, l.shape(), phase, safe_normalize(wo));
+    return distribution_at(l, phase, safe_normalize(wo), table);
+  }
+  // The same at a located leaf; the table is refilled only if it holds another shape or ω_o.
+  template <typename Phase>
+  distribution_type<Phase> distribution_at(const leaf_view<Spectrum>& l, const Phase& phase,
+                                           const glm::vec3& wo, lobe_table& table) const {
+    if (uses_harmonics(l, phase))
+      return distribution_type<Phase>(l, phase, wo, eps_, vertex_form::harmonic, nullptr);
+    if (!table.fits(l.shape(), wo)) table.fill(centres_, l.shape(), phase, wo);
     return distribution_type<Phase>(l, phase, wo, eps_, &table);
+  }
+  // True where the harmonic form applies: phase-aware harmonic, a zonal lobe, a leaf with
+  // harmonics.
+  template <typename Phase>
+  bool uses_harmonics(const leaf_view<Spectrum>& l, const Phase&) const {
+    return has_zonal_moments_v<Phase> && harmonic_ && l.harmonics() != nullptr;
   }
   template <typename Phase>
   distribution_type<Phase> distribution(const glm::vec3&, const glm::vec3&,
@@ -189,7 +212,6 @@ class inscatter_estimator
   template <typename Phase>
   distribution_type<Phase> distribution(const glm::vec3&, const glm::vec3&, const Phase&&,
                                         lobe_table&) const = delete;  // dangles
-
   // Fig. 2, first half: locate the leaf, draw ω_i, read G and g(ω_i) from that one state.
   template <typename Phase>
   sample begin(const glm::vec3& x, const glm::vec3& wo, const Phase& phase,
@@ -234,6 +256,7 @@ class inscatter_estimator
  private:
   cache_query<Spectrum> cache_;
   float eps_;
+  bool harmonic_;              // phase-aware, harmonic method
   cell_centre_table centres_;  // empty unless phase-aware
 };
 

@@ -70,7 +70,7 @@ class radiance_cache {
   explicit radiance_cache(const radiance_cache_config& config)
       : config_((config.validate(), config)), tree_(config.bounds, root_cache()) {
     leaf_heap_bytes_ = tree_.payload(tree_type::root).heap_bytes();
-    snapshot_.rebuild(tree_);
+    snapshot_.rebuild(tree_, config_.harmonics);
     if (bytes() > config_.memory_budget)
       throw std::invalid_argument(
           "smc::radiance_cache_config: memory_budget is below the empty cache's size");
@@ -88,7 +88,7 @@ class radiance_cache {
         stale_(o.stale_),
         stages_(o.stages_),
         leaf_heap_bytes_(o.leaf_heap_bytes_) {
-    snapshot_.rebuild(tree_);
+    snapshot_.rebuild(tree_, config_.harmonics);
   }
   radiance_cache(radiance_cache&&) noexcept = default;
   radiance_cache& operator=(const radiance_cache& o) {
@@ -145,13 +145,19 @@ class radiance_cache {
     refused_depth_ = c.refused_depth;
     refused_budget_ = c.refused_budget;
     rejected_ = c.rejected;
-    snapshot_.rebuild(tree_);
+    snapshot_.rebuild(tree_, config_.harmonics);
   }
   counters state_counters() const {
     return {records_, splits_, refused_depth_, refused_budget_, rejected_};
   }
 
   const radiance_cache_config& config() const { return config_; }
+  // Turns the leaves' spherical-harmonic projections on or off (config().harmonics), e.g. on
+  // a loaded cache; rebuilds the snapshot (a stage boundary for the readers).
+  void set_harmonics(bool on) {
+    config_.harmonics = on;
+    snapshot_.rebuild(tree_, config_.harmonics);
+  }
   const tree_type& tree() const { return tree_; }
 
   // The leaf containing x (clamped into the bounds if outside; counted).
@@ -187,17 +193,23 @@ class radiance_cache {
   template <cv_order Order>
   bool record(const cache_record<Spectrum>& r) {
     index n = r.hint ? r.hint->leaf : index(0);
+    std::uint32_t cell = 0;
+    Spectrum before{};
     if (r.hint && n < tree_.node_count() && tree_.is_leaf(n) &&
         tree_.payload(n).shape() == r.hint->shape && r.hint->cell < tree_.payload(n).cells()) {
-      if (!tree_.payload(n).record_in_cell(r.hint->cell, r.radiance, r.hint->cached_radiance))
+      cell = r.hint->cell;
+      before = tree_.payload(n).coefficient(cell);
+      if (!tree_.payload(n).record_in_cell(cell, r.radiance, r.hint->cached_radiance))
         return reject();
     } else {
       if (!finite_position(r.position)) return reject();
       n = tree_.locate(r.position).leaf;
+      cell = cell_of_direction(r.direction, tree_.payload(n).shape());
+      before = tree_.payload(n).coefficient(cell);
       if (!tree_.payload(n).template record<Order>(r.direction, r.radiance)) return reject();
     }
     if (r.residual2) tree_.payload(n).record_residual(*r.residual2);
-    accepted(n);
+    accepted(n, cell, Spectrum(tree_.payload(n).coefficient(cell) - before));
     return true;
   }
   template <cv_order Order>
@@ -290,7 +302,7 @@ class radiance_cache {
   }
   // The stage boundary's last step: the snapshot is rebuilt from the leaves (O(nodes)).
   void finish_stage() {
-    snapshot_.rebuild(tree_);
+    snapshot_.rebuild(tree_, config_.harmonics);
     ++stages_;
   }
 
@@ -307,12 +319,13 @@ class radiance_cache {
     ++rejected_;
     return false;
   }
-  void accepted(index n) {
+  // After a record changed cell `cell` of leaf n by `change`.
+  void accepted(index n, std::uint32_t cell, const Spectrum& change) {
     ++records_;
     if (maybe_refine(n))
-      snapshot_.rebuild(tree_);
+      snapshot_.rebuild(tree_, config_.harmonics);
     else
-      snapshot_.refresh_leaf(tree_, n);
+      snapshot_.refresh_leaf(tree_, n, cell, change);
   }
 
   // §4.3-4.4: refine leaf n if its mean counter reached T (and the root's PDF is positive).
@@ -340,8 +353,10 @@ class radiance_cache {
     // (and the snapshot's grid, which grows when the split makes the tree deeper)
     const std::uint32_t depth_after = std::max(tree_.max_depth(), tree_.depth(n) + 1);
     const std::size_t arrays_after =
-        node_cap * (sizeof(typename tree_type::node) + cache_snapshot<Spectrum>::bytes_per_node) +
-        leaf_cap * (sizeof(leaf_cache) + sizeof(leaf_header<Spectrum>)) +
+        node_cap * (sizeof(typename tree_type::node) +
+                    cache_snapshot<Spectrum>::bytes_per_node(config_.harmonics)) +
+        leaf_cap *
+            (sizeof(leaf_cache) + cache_snapshot<Spectrum>::bytes_per_leaf(config_.harmonics)) +
         cache_snapshot<Spectrum>::grid_bytes_for(depth_after);
     const std::size_t after =
         bytes() - c.heap_bytes() + 8 * cache_bytes + arrays_after - arrays_now;

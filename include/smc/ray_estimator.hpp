@@ -48,6 +48,8 @@ struct ray_cv_config {
   std::uint32_t level = ~std::uint32_t(0);  // the octree level G' reads (default: the leaves)
   float defensive = default_defensive;      // ε of the in-scatter estimates (is1)
   bool phase_aware = false;  // their phase-aware control variate (inscatter_estimator)
+  // and its method (harmonic where the cache keeps harmonics and the phase is zonal)
+  phase_method method = phase_method::harmonic;
 };
 
 // What begin() knew about a segment: its weights, its control variate and the continuations
@@ -108,7 +110,9 @@ class ray_estimator {
   static constexpr bool uses_cv = Strategy::control_variate != cv_order::none;
 
   ray_estimator(cache_query<Spectrum> cache, const ray_cv_config& config = {})
-      : cache_(cache), config_(config), inscatter_(cache, config.defensive, config.phase_aware) {
+      : cache_(cache),
+        config_(config),
+        inscatter_(cache, config.defensive, config.phase_aware, config.method) {
     config_.knots = config.knots < 1
                         ? 1
                         : (config.knots > segment::max_knots ? segment::max_knots : config.knots);
@@ -150,6 +154,17 @@ class ray_estimator {
         Spectrum sum = spectrum_traits<Spectrum>::zero();
         bool filled = false;
         std::uint32_t last_node = ~std::uint32_t(0);  // knots in one leaf share its value
+        // harmonic: a_1·Y_1m(-d), the weights of the nodes' dipoles
+        const bool dipole_knots = config_.phase_aware && harmonic_knots<Phase>();
+        float a1y[3] = {0.0f, 0.0f, 0.0f};
+        if constexpr (has_zonal_moments_v<Phase>) {
+          if (dipole_knots) {
+            const zonal_moments zm = phase.moments(-d);
+            float y[sh_terms];
+            sh_basis(zm.axis, y);
+            for (int m = 0; m < 3; ++m) a1y[m] = zm.a[1] * y[1 + m];
+          }
+        }
         float m2 = 0.0f;
         seg.young = ~std::uint32_t(0);
         piece_walk walk(pieces, count, t0, seg.scattering_weight, seg.transmittance);
@@ -158,7 +173,12 @@ class ray_estimator {
           const std::uint32_t node = snap.locate(o + tk * d, config_.level);
           const auto& info = snap.summary(node);
           seg.knot[k] = info.mean;
-          if (config_.phase_aware && snap.is_leaf(node)) {
+          if (dipole_knots) {
+            // harmonic: the degree-1 Funk-Hecke integral of the node (its summary alone)
+            const Spectrum* dip = snap.dipole(node);
+            seg.knot[k] =
+                info.mean + scale(dip[0], a1y[0]) + scale(dip[1], a1y[1]) + scale(dip[2], a1y[2]);
+          } else if (config_.phase_aware && snap.is_leaf(node)) {
             if (node == last_node) {
               seg.knot[k] = seg.knot[k - 1];
             } else {
@@ -193,7 +213,7 @@ class ray_estimator {
       seg.young = info.residual_count;
       // phase-aware is1_cv0: Φ at the middle leaf's cell centres, for the continuations'
       // product sampling (vertex_distribution)
-      if (config_.phase_aware && table && snap.is_leaf(node))
+      if (config_.phase_aware && table && snap.is_leaf(node) && !harmonic_knots<Phase>())
         table->fill(inscatter_.centres(), snap.view(node).shape(), phase, -d);
     }
     // the continuations: s from the policy, then n and the stratified forced points
@@ -255,9 +275,12 @@ class ray_estimator {
     const std::uint32_t n = snap.is_leaf(seg.leaf[j]) ? seg.leaf[j] : snap.locate(seg.position[j]);
     const leaf_view<Spectrum> l = snap.view(n);
     const glm::vec3 wo = -seg.direction;
-    if (table && inscatter_.phase_aware() && !table->fits(l.shape(), wo))
-      table->fill(inscatter_.centres(), l.shape(), phase, wo);
-    return {l, phase, wo, inscatter_.defensive(), inscatter_.phase_aware() ? table : nullptr};
+    if (inscatter_.phase_aware()) {
+      if (table) return inscatter_.distribution_at(l, phase, wo, *table);
+      if (inscatter_.uses_harmonics(l, phase))
+        return {l, phase, wo, inscatter_.defensive(), vertex_form::harmonic, nullptr};
+    }
+    return {l, phase, wo, inscatter_.defensive()};
   }
   template <typename Phase>
   distribution_type<Phase> distribution(const segment&, std::uint32_t, const Phase&&,
@@ -284,6 +307,13 @@ class ray_estimator {
   }
 
  private:
+  // True where knots read the nodes' dipoles: the harmonic method, a zonal phase, a cache
+  // keeping harmonics.
+  template <typename Phase>
+  bool harmonic_knots() const {
+    return has_zonal_moments_v<Phase> && inscatter_.method() == phase_method::harmonic &&
+           cache_.snapshot().harmonics();
+  }
   static void prefetch(const void* p) {
 #if defined(__GNUC__) || defined(__clang__)
     __builtin_prefetch(p);

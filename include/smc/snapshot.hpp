@@ -23,7 +23,9 @@
 #include "smc/bspline_grid.hpp"
 #include "smc/directional_cache.hpp"
 #include "smc/octree.hpp"
+#include "smc/spherical_harmonics.hpp"
 
+#include <array>
 #include <cassert>
 #include <cstdint>
 #include <vector>
@@ -59,16 +61,41 @@ struct leaf_header {
   Spectrum mean{}, polar0{}, polar1{};
   float residual_m2 = 0.0f;          // the leaf's learned residual second moment
   std::uint32_t residual_count = 0;  // and how many residuals it has seen
+  // P_lm ≈ ∫ c·Y_lm of the cell-constant radiance (spherical_harmonics.hpp) in the snapshot's
+  // store, when the cache keeps them (radiance_cache_config::harmonics) and the shape is
+  // tabulated; else nullptr
+  Spectrum* harmonics = nullptr;
+  std::uint32_t harmonic_updates = 0;  // incremental updates since the last projection
 
-  void assign(const directional_cache<Spectrum>& c, std::uint32_t n) {
+  // store: 16 spectra for the harmonics, or nullptr (none kept).
+  void assign(const directional_cache<Spectrum>& c, std::uint32_t n,
+              const sh_cell_integrals* sh = nullptr, Spectrum* store = nullptr) {
     coefficients = c.control_variate().data();
     pdf = &c.pdf_coefficients();
     shape = c.shape();
     node = n;
-    refresh(c);
+    harmonics = sh && sh->shape() == shape ? store : nullptr;
+    refresh(c, sh);
   }
-  // The values one record can change.
-  void refresh(const directional_cache<Spectrum>& c) {
+  // The values one record can change (sh: the shape's cell integrals, or none).
+  void refresh(const directional_cache<Spectrum>& c, const sh_cell_integrals* sh = nullptr) {
+    refresh_values(c);
+    harmonic_updates = 0;
+    if (harmonics && sh) sh->project(coefficients, harmonics);
+  }
+  // The same after one record changed c_k by `change`: the projection moves by change·I_k,
+  // O(16), and is recomputed after every cells() such updates (bounding its float drift; any
+  // coefficients keep the harmonic form exact, so the drift only loosens the approximation).
+  void refresh(const directional_cache<Spectrum>& c, const sh_cell_integrals* sh, std::uint32_t k,
+               const Spectrum& change) {
+    if (!(harmonics && sh && ++harmonic_updates < shape.cells())) return refresh(c, sh);
+    refresh_values(c);
+    const float* I = sh->cell(k);
+    for (int i = 0; i < sh_terms; ++i) harmonics[i] = harmonics[i] + scale(change, I[i]);
+  }
+
+ private:
+  void refresh_values(const directional_cache<Spectrum>& c) {
     uniform = c.uses_uniform_pdf();
     mean = c.mean();
     polar0 = c.control_variate().polar_value(0);
@@ -102,6 +129,8 @@ class leaf_view {
   bool uniform() const { return h_->uniform; }
   // G = ∫ g̃/4π, the leaf's mean coefficient (§4.1).
   const Spectrum& mean() const { return h_->mean; }
+  // The leaf's 16 spherical-harmonic coefficients P_lm, or nullptr if it keeps none.
+  const Spectrum* harmonics() const { return h_->harmonics; }
   float residual_second_moment() const { return h_->residual_m2; }
   std::uint32_t residual_count() const { return h_->residual_count; }
 
@@ -156,12 +185,22 @@ class cache_snapshot {
   using index = std::uint32_t;
   static constexpr index leaf_bit = index(1) << 31;
 
-  static constexpr std::size_t bytes_per_node = sizeof(index) + sizeof(node_summary<Spectrum>);
+  // Bytes per node and per leaf slot of the arrays (with the harmonics' stores if kept).
+  static constexpr std::size_t bytes_per_node(bool harmonics) {
+    return sizeof(index) + sizeof(node_summary<Spectrum>) +
+           (harmonics ? sizeof(std::array<Spectrum, 3>) : 0);
+  }
+  static constexpr std::size_t bytes_per_leaf(bool harmonics) {
+    return sizeof(leaf_header<Spectrum>) + (harmonics ? sizeof(std::array<Spectrum, sh_terms>) : 0);
+  }
 
   // Rebuilds every array from the octree (O(nodes)); capacities follow the octree's, so that
   // the cache's memory budget can predict them.
+  // harmonics: also project every leaf onto spherical harmonics (O(cells) per leaf and per
+  // rebuild or refresh).
   template <typename Tree>
-  void rebuild(const Tree& tree) {
+  void rebuild(const Tree& tree, bool harmonics = false) {
+    harmonics_ = harmonics;
     ++epoch_.value;
     bounds_ = tree.bounds();
     const auto& nodes = tree.nodes();
@@ -171,32 +210,50 @@ class cache_snapshot {
     child_.resize(nodes.size());
     node_.resize(nodes.size());
     leaf_.resize(tree.leaf_count());
+    if (harmonics_) {  // the stores follow the arrays' capacities too
+      store_.reserve(tree.payload_capacity());
+      dipole_.reserve(tree.node_capacity());
+      store_.resize(tree.leaf_count());
+      dipole_.resize(nodes.size());
+    } else {
+      std::vector<std::array<Spectrum, sh_terms>>().swap(store_);
+      std::vector<std::array<Spectrum, 3>>().swap(dipole_);
+    }
     for (index n = 0; n < index(nodes.size()); ++n) {
       if (nodes[n].first_child != 0) {
         child_[n] = nodes[n].first_child;
       } else {
-        child_[n] = leaf_bit | nodes[n].payload;
-        leaf_[nodes[n].payload].assign(tree.payload(n), n);
-        node_[n] = summary(leaf_[nodes[n].payload]);
+        const index slot = nodes[n].payload;
+        child_[n] = leaf_bit | slot;
+        leaf_[slot].assign(tree.payload(n), n, integrals(tree.payload(n).shape()),
+                           harmonics_ ? store_[slot].data() : nullptr);
+        node_[n] = summary(leaf_[slot]);
+        if (harmonics_) set_dipole(n, leaf_[slot]);
       }
     }
     // inner means bottom-up: children always have larger indices than their parent
     for (index n = index(nodes.size()); n-- > 0;)
-      if (nodes[n].first_child != 0) node_[n] = inner_summary(nodes[n].first_child);
+      if (nodes[n].first_child != 0) {
+        node_[n] = inner_summary(nodes[n].first_child);
+        if (harmonics_) set_inner_dipole(n, nodes[n].first_child);
+      }
     build_grid(tree);
   }
 
   // After one record changed leaf n (immediate learning): its header and its ancestors' G.
+  // `cell` is the cell the record changed, by `change` (the projection follows in O(16)).
   template <typename Tree>
-  void refresh_leaf(const Tree& tree, index n) {
+  void refresh_leaf(const Tree& tree, index n, std::uint32_t cell, const Spectrum& change) {
     assert(!(child_[n] < leaf_bit));
     ++epoch_.value;
     leaf_header<Spectrum>& h = leaf_[child_[n] & ~leaf_bit];
-    h.refresh(tree.payload(n));
+    h.refresh(tree.payload(n), integrals(h.shape), cell, change);
     node_[n] = summary(h);
+    if (harmonics_) set_dipole(n, h);
     for (index m = n; m != 0;) {
       m = tree.at(m).parent;
       node_[m] = inner_summary(child_[m]);
+      if (harmonics_) set_inner_dipole(m, child_[m]);
     }
   }
 
@@ -237,13 +294,21 @@ class cache_snapshot {
   leaf_view<Spectrum> view(index leaf_node) const {
     return leaf_view<Spectrum>(header(leaf_node), &epoch_.value);
   }
+  // True if the leaves keep harmonics (rebuild's flag).
+  bool harmonics() const { return harmonics_; }
+  // Node n's degree-1 harmonics P_1m (a leaf's; an inner node's the mean of its children's),
+  // so that a ray's knot reads ∫ L·Φ ≈ mean + a_1·Σ_m P_1m·Y_1m(axis) of a zonal lobe from
+  // them and the mean alone; nullptr without harmonics.
+  const Spectrum* dipole(index n) const { return harmonics_ ? dipole_[n].data() : nullptr; }
   // Counts every change of the arrays (rebuild, refresh_leaf).
   std::uint64_t epoch() const { return epoch_.value; }
   leaf_view<Spectrum> view_at(const glm::vec3& x) const { return view(locate(x)); }
 
   std::size_t bytes() const {
     return child_.capacity() * sizeof(index) + node_.capacity() * sizeof(node_summary<Spectrum>) +
-           leaf_.capacity() * sizeof(leaf_header<Spectrum>) + grid_.capacity() * sizeof(index);
+           leaf_.capacity() * sizeof(leaf_header<Spectrum>) + grid_.capacity() * sizeof(index) +
+           store_.capacity() * sizeof(std::array<Spectrum, sh_terms>) +
+           dipole_.capacity() * sizeof(std::array<Spectrum, 3>) + sh_.bytes();
   }
   // The grid's size in bytes for an octree whose deepest leaf is at `depth`.
   static std::size_t grid_bytes_for(std::uint32_t depth) {
@@ -254,6 +319,7 @@ class cache_snapshot {
 
  private:
   index first_child(index n) const { return child_[n] < leaf_bit ? child_[n] : index(0); }
+  const sh_cell_integrals* integrals(grid_shape g) { return harmonics_ ? sh_.find(g) : nullptr; }
 
   // Fills the grid from the tree top-down: a node at depth D, or a shallower leaf, covers
   // its box's cells.
@@ -295,6 +361,19 @@ class cache_snapshot {
   static node_summary<Spectrum> summary(const leaf_header<Spectrum>& h) {
     return {h.mean, h.residual_m2, h.residual_count};
   }
+  // The node dipoles (harmonics only): a leaf's P_1m, an inner node's the mean of its children's.
+  void set_dipole(index n, const leaf_header<Spectrum>& h) {
+    for (int m = 0; m < 3; ++m)
+      dipole_[n][std::size_t(m)] =
+          h.harmonics ? h.harmonics[1 + m] : spectrum_traits<Spectrum>::zero();
+  }
+  void set_inner_dipole(index n, index first) {
+    for (int m = 0; m < 3; ++m) {
+      Spectrum sum = dipole_[first][std::size_t(m)];
+      for (index c = 1; c < 8; ++c) sum = sum + dipole_[first + c][std::size_t(m)];
+      dipole_[n][std::size_t(m)] = scale(sum, 0.125f);
+    }
+  }
   // An inner node: the mean of its children's G and residual moments, the least count.
   node_summary<Spectrum> inner_summary(index first) const {
     node_summary<Spectrum> s = node_[first];
@@ -317,6 +396,10 @@ class cache_snapshot {
   std::uint32_t grid_depth_ = 0;
   glm::vec3 grid_cell_{1.0f}, grid_scale_{1.0f};
   change_counter epoch_;
+  bool harmonics_ = false;
+  sh_cell_integral_set sh_;                            // cell integrals of the shapes met
+  std::vector<std::array<Spectrum, sh_terms>> store_;  // per leaf slot: P_lm (harmonics)
+  std::vector<std::array<Spectrum, 3>> dipole_;        // per node: P_1m (harmonics)
 };
 
 }  // namespace smc

@@ -12,6 +12,12 @@
 //   product: given Φ_k = Φ(ω_o, ω_k) at the cell centres (a lobe_table for the leaf's shape),
 //            p_cache becomes p_k ∝ q_k·Φ_k and g = c_k·Φ_k, G = (4π/N)·Σ_k c_k·Φ_k: exact for
 //            any lobe, because every cell has solid angle 4π/N (docs/method.md, "Anisotropy").
+//            O(N) per vertex.
+//   harmonic: for a zonal lobe (moments()) and a leaf with its spherical-harmonic projection
+//            P_lm: g = (L_SH + δ)·Φ with L_SH = Σ P_lm·Y_lm and δ = g̃(axis) - L_SH(axis) (the
+//            projection shifted to the cache's value where a sharp lobe peaks), G = Σ a_l·P_lm·
+//            Y_lm(axis) + δ, exact by Funk-Hecke; p the mixture with ε raised for sharp lobes.
+//            O(1) per vertex (docs/method.md, "Anisotropy: the harmonic control variate").
 // is0 strategies sample p_lobe (ε = 1); cv0 strategies have g = G = 0.
 //
 // A distribution reads its leaf and its table while it lives: it is valid until the cache next
@@ -23,10 +29,12 @@
 #include "smc/cell_centres.hpp"
 #include "smc/phase.hpp"
 #include "smc/snapshot.hpp"
+#include "smc/spherical_harmonics.hpp"
 #include "smc/strategy.hpp"
 
 #include <cassert>
 #include <cstdint>
+#include <cstdlib>
 #include <limits>
 
 namespace smc {
@@ -48,7 +56,43 @@ inline constexpr float default_defensive = 0.1f;
 // a zero factor (a lobe with zeros, a surface's horizon).
 inline constexpr float min_product_defensive = 1e-3f;
 
-enum class vertex_form { lobe, cache, product };
+enum class vertex_form { lobe, cache, product, harmonic };
+
+// A zonal lobe at one ω_o, with what the harmonic form reads at its axis.
+struct zonal_frame {
+  zonal_moments zonal;
+  glm::vec2 st;        // (s, t) of the axis
+  float y[sh_terms];   // Y_lm(axis)
+  float ay[sh_terms];  // (a_l - 1)·Y_lm(axis): ∫ L_SH·Φ - L_SH(axis) = Σ P_lm·ay_lm
+  template <typename Lobe>
+  static zonal_frame of(const Lobe& lobe, const glm::vec3& wo) {
+    zonal_frame f{lobe.moments(wo), {}, {}, {}};
+    f.st = direction_to_st(f.zonal.axis);
+    sh_basis(f.zonal.axis, f.y);
+    for (int i = 0; i < sh_terms; ++i) f.ay[i] = (f.zonal.a[sh_band(i)] - 1.0f) * f.y[i];
+    return f;
+  }
+};
+
+// G of the harmonic form, ∫ (L_SH + δ)·Φ = g̃(axis) + Σ_lm (a_l - 1)·P_lm·Y_lm(axis) (Funk-Hecke,
+// with ∫ Φ = a_0 = 1), g̃ of the given order; the leaf must keep harmonics.
+template <cv_order Order, typename Spectrum>
+Spectrum harmonic_integral(const leaf_view<Spectrum>& leaf, const zonal_frame& f) {
+  const Spectrum* P = leaf.harmonics();
+  assert(P);
+  Spectrum sum = leaf.template cached_radiance_at<Order>(f.st);
+  for (int i = 1; i < sh_terms; ++i) sum = sum + scale(P[i], f.ay[i]);
+  return sum;
+}
+
+// The harmonic form's ε from the lobe's moments (docs/results.md, "Anisotropy: the harmonic
+// control variate"): the cache's density ignores Φ, and with g = (L_SH + δ)·Φ the residual
+// follows Φ, so from |g| = a_1 = 0.1 on the lobe alone is sampled (ε = 1, measured best at
+// g = 0.1 … 0.9 and -0.3); below, ε rises linearly from the given one.
+inline float harmonic_defensive(float eps, const zonal_moments& m) {
+  const float a = std::abs(m.a[1]) * 10.0f;
+  return eps > a ? eps : (a < 1.0f ? a : 1.0f);
+}
 
 // Φ(ω_o, ω_k) at the cell centres of one shape for one lobe and ω_o: the caller's scratch,
 // filled once for many vertices of the same ω_o (a ray segment's knots and forced points).
@@ -112,15 +156,17 @@ class vertex_distribution {
       : leaf_(leaf),
         lobe_(&lobe),
         wo_(safe_normalize(wo)),
-        form_(form == vertex_form::product && !(table && table->fits(leaf.shape()))
-                  ? vertex_form::cache
-                  : form),
+        form_(resolve(form, leaf, table)),
         eps_(Strategy::importance_sampling && form != vertex_form::lobe
                  ? detail::clamp_defensive(defensive)
                  : 1.0f),
         G_(spectrum_traits<Spectrum>::zero()) {
     if (form_ == vertex_form::cache) {
       if constexpr (order != cv_order::none) G_ = leaf_.mean();
+      return;
+    }
+    if (form_ == vertex_form::harmonic) {
+      if constexpr (has_zonal_moments_v<Lobe>) init_harmonic(zonal_frame::of(lobe, wo_));
       return;
     }
     if (form_ != vertex_form::product) return;
@@ -174,6 +220,8 @@ class vertex_distribution {
       return spectrum_traits<Spectrum>::zero();
     } else if (form_ == vertex_form::product) {
       return scale(leaf_.coefficient(s.cell), table_->value[s.cell]);
+    } else if (form_ == vertex_form::harmonic) {
+      return harmonic_control(s);
     } else if (form_ == vertex_form::cache) {
       return scale(cached, inv_four_pi);
     } else {
@@ -221,6 +269,28 @@ class vertex_distribution {
   }
 
  private:
+  static vertex_form resolve(vertex_form form, const leaf_view<Spectrum>& leaf,
+                             const lobe_table* table) {
+    if (form == vertex_form::product && !(table && table->fits(leaf.shape())))
+      return vertex_form::cache;
+    if (form == vertex_form::harmonic && !(has_zonal_moments_v<Lobe> && leaf.harmonics()))
+      return vertex_form::cache;
+    return form;
+  }
+  void init_harmonic(const zonal_frame& f) {
+    zonal_ = f.zonal;
+    if (eps_ < 1.0f) eps_ = harmonic_defensive(eps_, zonal_);
+    if constexpr (order != cv_order::none) {
+      G_ = harmonic_integral<order>(leaf_, f);
+      delta_ = leaf_.template cached_radiance_at<order>(f.st) - sh_evaluate(leaf_.harmonics(), f.y);
+    }
+  }
+  // g(ω) = (L_SH(ω) + δ)·Φ(ω).
+  Spectrum harmonic_control(const sample_result& s) const {
+    float y[sh_terms];
+    sh_basis(s.direction, y);
+    return scale(Spectrum(sh_evaluate(leaf_.harmonics(), y) + delta_), factor(s.direction));
+  }
   float mixture(std::uint32_t cell, float lobe_pdf) const {
     if (!(eps_ < 1.0f)) return lobe_pdf;
     const float cache_pdf =
@@ -262,6 +332,8 @@ class vertex_distribution {
   const lobe_table* table_ = nullptr;
   std::uint64_t table_generation_ = 0;
   double product_total_ = 0.0;  // Σ_k q_k·Φ_k
+  zonal_moments zonal_{};       // harmonic: the lobe's axis and moments
+  Spectrum delta_{};            // harmonic: δ = g̃(axis) - L_SH(axis)
 };
 
 }  // namespace smc
