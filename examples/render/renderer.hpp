@@ -200,7 +200,9 @@ class render_session {
     const auto& b = loaded.config().bounds;
     if (b.lower != scene_.box.lower || b.upper != scene_.box.upper)
       throw std::runtime_error(path + ": the cache's bounds differ from the scene's medium");
+    const bool harmonics = cache_->config().harmonics;  // derived state: not in the file
     *cache_ = std::move(loaded);
+    cache_->set_harmonics(harmonics);
   }
   void save_cache(const std::string& path) {
     end_stage();

@@ -68,14 +68,16 @@ struct leaf_header {
   std::uint32_t harmonic_updates = 0;  // incremental updates since the last projection
 
   // store: 16 spectra for the harmonics, or nullptr (none kept).
+  // project: false keeps the store's values (already this leaf's projection).
   void assign(const directional_cache<Spectrum>& c, std::uint32_t n,
-              const sh_cell_integrals* sh = nullptr, Spectrum* store = nullptr) {
+              const sh_cell_integrals* sh = nullptr, Spectrum* store = nullptr,
+              bool project = true) {
     coefficients = c.control_variate().data();
     pdf = &c.pdf_coefficients();
     shape = c.shape();
     node = n;
     harmonics = sh && sh->shape() == shape ? store : nullptr;
-    refresh(c, sh);
+    refresh(c, project ? sh : nullptr);
   }
   // The values one record can change (sh: the shape's cell integrals, or none).
   void refresh(const directional_cache<Spectrum>& c, const sh_cell_integrals* sh = nullptr) {
@@ -191,7 +193,8 @@ class cache_snapshot {
            (harmonics ? sizeof(std::array<Spectrum, 3>) : 0);
   }
   static constexpr std::size_t bytes_per_leaf(bool harmonics) {
-    return sizeof(leaf_header<Spectrum>) + (harmonics ? sizeof(std::array<Spectrum, sh_terms>) : 0);
+    return sizeof(leaf_header<Spectrum>) +
+           (harmonics ? sizeof(std::array<Spectrum, sh_terms>) + sizeof(projection_key) : 0);
   }
 
   // Rebuilds every array from the octree (O(nodes)); capacities follow the octree's, so that
@@ -215,9 +218,11 @@ class cache_snapshot {
       dipole_.reserve(tree.node_capacity());
       store_.resize(tree.leaf_count());
       dipole_.resize(nodes.size());
+      projected_.resize(tree.leaf_count());
     } else {
       std::vector<std::array<Spectrum, sh_terms>>().swap(store_);
       std::vector<std::array<Spectrum, 3>>().swap(dipole_);
+      std::vector<projection_key>().swap(projected_);
     }
     for (index n = 0; n < index(nodes.size()); ++n) {
       if (nodes[n].first_child != 0) {
@@ -225,8 +230,9 @@ class cache_snapshot {
       } else {
         const index slot = nodes[n].payload;
         child_[n] = leaf_bit | slot;
-        leaf_[slot].assign(tree.payload(n), n, integrals(tree.payload(n).shape()),
-                           harmonics_ ? store_[slot].data() : nullptr);
+        const auto& c = tree.payload(n);
+        leaf_[slot].assign(c, n, integrals(c.shape()), harmonics_ ? store_[slot].data() : nullptr,
+                           harmonics_ && !projected(slot, c));
         node_[n] = summary(leaf_[slot]);
         if (harmonics_) set_dipole(n, leaf_[slot]);
       }
@@ -308,7 +314,8 @@ class cache_snapshot {
     return child_.capacity() * sizeof(index) + node_.capacity() * sizeof(node_summary<Spectrum>) +
            leaf_.capacity() * sizeof(leaf_header<Spectrum>) + grid_.capacity() * sizeof(index) +
            store_.capacity() * sizeof(std::array<Spectrum, sh_terms>) +
-           dipole_.capacity() * sizeof(std::array<Spectrum, 3>) + sh_.bytes();
+           dipole_.capacity() * sizeof(std::array<Spectrum, 3>) +
+           projected_.capacity() * sizeof(projection_key) + sh_.bytes();
   }
   // The grid's size in bytes for an octree whose deepest leaf is at `depth`.
   static std::size_t grid_bytes_for(std::uint32_t depth) {
@@ -320,6 +327,17 @@ class cache_snapshot {
  private:
   index first_child(index n) const { return child_[n] < leaf_bit ? child_[n] : index(0); }
   const sh_cell_integrals* integrals(grid_shape g) { return harmonics_ ? sh_.find(g) : nullptr; }
+  // True if slot's store already holds the projection of leaf c as it is (the same cells, no
+  // record since), which the rebuild then keeps; records the key otherwise. A stale
+  // projection could only loosen the harmonic form, never bias it (docs/method.md).
+  bool projected(index slot, const directional_cache<Spectrum>& c) {
+    const projection_key key{c.control_variate().data(), c.counter_sum(), c.shape()};
+    projection_key& old = projected_[slot];
+    const bool same =
+        old.cells == key.cells && old.counter_sum == key.counter_sum && old.shape == key.shape;
+    old = key;
+    return same;
+  }
 
   // Fills the grid from the tree top-down: a node at depth D, or a shallower leaf, covers
   // its box's cells.
@@ -400,6 +418,12 @@ class cache_snapshot {
   sh_cell_integral_set sh_;                            // cell integrals of the shapes met
   std::vector<std::array<Spectrum, sh_terms>> store_;  // per leaf slot: P_lm (harmonics)
   std::vector<std::array<Spectrum, 3>> dipole_;        // per node: P_1m (harmonics)
+  struct projection_key {                              // what a slot's projection was made from
+    const Spectrum* cells = nullptr;
+    std::uint64_t counter_sum = 0;
+    grid_shape shape{0, 0};
+  };
+  std::vector<projection_key> projected_;  // per leaf slot (harmonics)
 };
 
 }  // namespace smc

@@ -63,24 +63,25 @@ struct zonal_frame {
   zonal_moments zonal;
   glm::vec2 st;        // (s, t) of the axis
   float y[sh_terms];   // Y_lm(axis)
-  float ay[sh_terms];  // (a_l - 1)·Y_lm(axis): ∫ L_SH·Φ - L_SH(axis) = Σ P_lm·ay_lm
+  float ay[sh_terms];  // (a_l - a_0)·Y_lm(axis): ∫ L_SH·Φ - a_0·L_SH(axis) = Σ P_lm·ay_lm
   template <typename Lobe>
   static zonal_frame of(const Lobe& lobe, const glm::vec3& wo) {
     zonal_frame f{lobe.moments(wo), {}, {}, {}};
     f.st = direction_to_st(f.zonal.axis);
     sh_basis(f.zonal.axis, f.y);
-    for (int i = 0; i < sh_terms; ++i) f.ay[i] = (f.zonal.a[sh_band(i)] - 1.0f) * f.y[i];
+    for (int i = 0; i < sh_terms; ++i) f.ay[i] = (f.zonal.a[sh_band(i)] - f.zonal.a[0]) * f.y[i];
     return f;
   }
 };
 
-// G of the harmonic form, ∫ (L_SH + δ)·Φ = g̃(axis) + Σ_lm (a_l - 1)·P_lm·Y_lm(axis) (Funk-Hecke,
-// with ∫ Φ = a_0 = 1), g̃ of the given order; the leaf must keep harmonics.
+// G of the harmonic form, ∫ (L_SH + δ)·Φ = a_0·g̃(axis) + Σ_lm (a_l - a_0)·P_lm·Y_lm(axis)
+// (Funk-Hecke; a_0 = ∫ Φ, 1 up to rounding), g̃ of the given order; the leaf must keep
+// harmonics.
 template <cv_order Order, typename Spectrum>
 Spectrum harmonic_integral(const leaf_view<Spectrum>& leaf, const zonal_frame& f) {
   const Spectrum* P = leaf.harmonics();
   assert(P);
-  Spectrum sum = leaf.template cached_radiance_at<Order>(f.st);
+  Spectrum sum = scale(leaf.template cached_radiance_at<Order>(f.st), f.zonal.a[0]);
   for (int i = 1; i < sh_terms; ++i) sum = sum + scale(P[i], f.ay[i]);
   return sum;
 }
