@@ -110,7 +110,7 @@ void BM_inscatter_vertex_staged(benchmark::State& state) {
 // begin + finish of is1_cv2 at HG g = 0.6, staged (merges and the snapshot rebuilds with the
 // leaves' projections inside the timing), by how the vertex follows Φ: 0 the paper's control
 // variate and sampling (no phase awareness), 1 the product form (O(cells)), 2 the harmonic
-// form (O(1)); docs/performance.md, "The harmonic control variate".
+// form (O(1)); docs/results.md, "Anisotropy: the harmonic control variate".
 template <int Method>
 void BM_phase_aware_vertex_staged(benchmark::State& state) {
   const auto depth = std::uint32_t(state.range(0));

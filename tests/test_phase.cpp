@@ -233,12 +233,17 @@ TEST_CASE("double HG and tabulated phases: normalised, moments, pdf == eval, chi
   check(dhg, "double HG");
   check(tab, "tabulated");
   CHECK(dhg.moments(wo).a[1] == Approx(0.75f * 0.85f - 0.25f * 0.4f));
-  // a lobe with a zero piece is sampled only where it is positive
+  // a lobe with a zero piece is sampled only where it is positive, also at the ends of u
   const tabulated_phase half({0.0f, 0.0f, 1.0f, 2.0f});
   for (int i = 0; i < 1000; ++i) {
-    const phase_sample s = half.sample(wo, {rng.next_float(), rng.next_float()});
+    glm::vec2 u{rng.next_float(), rng.next_float()};
+    if (i < 4) u = {i % 2 ? one_minus_epsilon : 0.0f, i / 2 ? one_minus_epsilon : 0.0f};
+    const phase_sample s = half.sample(wo, u);
     CHECK(s.pdf > 0.0f);
+    CHECK(s.pdf == half.eval(wo, s.direction));
   }
+  check(half, "tabulated with a zero piece");
+  check(tabulated_phase({1.0f, 3.0f}), "tabulated, two values");
   CHECK_THROWS_AS(tabulated_phase({1.0f}), std::invalid_argument);
   CHECK_THROWS_AS(tabulated_phase({1.0f, -1.0f}), std::invalid_argument);
   CHECK_THROWS_AS(tabulated_phase({0.0f, 0.0f}), std::invalid_argument);

@@ -117,6 +117,19 @@ TEST_CASE("a leaf's harmonics follow its records, immediate and staged", "[sh]")
       }
     }
     if (staged) merge_stage(cache, rec);
+    // a stage that records into one leaf only: the rebuild keeps the others' projections
+    for (int i = 0; i < 200; ++i) {
+      const glm::vec3 x(0.01f, 0.02f, 0.03f);
+      const glm::vec3 w = sample_uniform_sphere({rng.next_float(), rng.next_float()});
+      if (staged) {
+        rec[0].begin_path(std::uint64_t(100000 + i));
+        rec[0].record<cv_order::linear>(
+            cache_record<glm::vec3>{x, w, glm::vec3(3.0f), cache.hint<cv_order::linear>(x, w)});
+      } else {
+        cache.record<cv_order::linear>(x, w, glm::vec3(3.0f));
+      }
+    }
+    if (staged) merge_stage(cache, rec);
     INFO((staged ? "staged" : "immediate"));
     const auto& snap = cache.snapshot();
     REQUIRE(snap.harmonics());

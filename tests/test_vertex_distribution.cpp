@@ -166,8 +166,20 @@ TEST_CASE("each form's control variate integrates to its G, and pdf matches samp
       const vertex_distribution<is1_cv2, glm::vec3, P> d(leaf, ph, wo, 0.1f, vertex_form::harmonic,
                                                          nullptr);
       REQUIRE(d.form() == vertex_form::harmonic);
-      CHECK(d.defensive() >= 0.1f);
+      CHECK(d.defensive() == harmonic_defensive(0.1f, ph.moments(wo)));
       check_control_and_pdf(d, rng, 400000);
+      // ∫ g against G by quadrature (midpoints of a 1024 × 2048 (s, t) grid: equal-area)
+      glm::dvec3 sum(0.0);
+      const int ns = 1024, nt = 2048;
+      for (int b = 0; b < nt; ++b)
+        for (int a = 0; a < ns; ++a)
+          sum += glm::dvec3(d.control(
+              st_to_direction({(float(a) + 0.5f) / float(ns), (float(b) + 0.5f) / float(nt)})));
+      sum *= 4.0 * 3.14159265358979323846 / (double(ns) * double(nt));
+      INFO("quadrature " << sum.x << " " << sum.y << " " << sum.z << ", G " << d.integral().x << " "
+                         << d.integral().y << " " << d.integral().z);
+      CHECK(glm::length(sum - glm::dvec3(d.integral())) <=
+            2e-3 * glm::length(glm::dvec3(d.integral())));
       const vertex_distribution<is0_cv1, glm::vec3, P> is0(leaf, ph, wo, 0.1f,
                                                            vertex_form::harmonic, nullptr);
       CHECK(is0.defensive() == 1.0f);
@@ -178,6 +190,7 @@ TEST_CASE("each form's control variate integrates to its G, and pdf matches samp
       check_control_and_pdf(cv0, rng, 200000);
     };
     run(hg, "HG 0.6");
+    run(henyey_greenstein(0.05f), "HG 0.05 (a mixture: ε = 0.5)");
     run(hg9, "HG 0.9");
     run(back, "HG -0.3");
     run(dhg, "double HG");

@@ -239,8 +239,7 @@ class tabulated_phase {
     const std::size_t M = f_.size() - 1;
     const double target = double(u.x) * cdf_[M];
     std::size_t i = std::size_t(std::upper_bound(cdf_.begin(), cdf_.end(), target) - cdf_.begin());
-    i = i > 0 ? std::min(i - 1, M - 1) : 0;
-    while (i + 1 < M && !(cdf_[i + 1] > cdf_[i])) ++i;  // never a piece of zero mass
+    i = i > 0 ? std::min(i - 1, M - 1) : 0;  // cdf_i ≤ target < cdf_{i+1}: a piece of mass
     const double f0 = f_[i], f1 = f_[i + 1];
     // inside the piece: ∫_0^s (f0 + (f1 - f0)σ) dσ·h = target - cdf_i
     const double U = std::max(0.0, (target - cdf_[i]) / h_);

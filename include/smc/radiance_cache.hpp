@@ -154,9 +154,16 @@ class radiance_cache {
   const radiance_cache_config& config() const { return config_; }
   // Turns the leaves' spherical-harmonic projections on or off (config().harmonics), e.g. on
   // a loaded cache; rebuilds the snapshot (a stage boundary for the readers).
+  // Throws std::length_error (and stays off) if the harmonics' arrays would take the cache
+  // past its memory budget.
   void set_harmonics(bool on) {
     config_.harmonics = on;
     snapshot_.rebuild(tree_, config_.harmonics);
+    if (on && bytes() > config_.memory_budget) {
+      set_harmonics(false);
+      throw std::length_error(
+          "smc::radiance_cache::set_harmonics: the harmonics would exceed memory_budget");
+    }
   }
   const tree_type& tree() const { return tree_; }
 
@@ -357,7 +364,8 @@ class radiance_cache {
                     cache_snapshot<Spectrum>::bytes_per_node(config_.harmonics)) +
         leaf_cap *
             (sizeof(leaf_cache) + cache_snapshot<Spectrum>::bytes_per_leaf(config_.harmonics)) +
-        cache_snapshot<Spectrum>::grid_bytes_for(depth_after);
+        cache_snapshot<Spectrum>::grid_bytes_for(depth_after) +
+        snapshot_.integral_bytes_with(fine);  // the cell integrals (harmonics)
     const std::size_t after =
         bytes() - c.heap_bytes() + 8 * cache_bytes + arrays_after - arrays_now;
     // The refined parent exists next to its 8 copies for a moment: count that peak too.

@@ -35,10 +35,9 @@ struct radiance_cache_config {
   // Beyond the paper: the query snapshot also projects every leaf onto spherical harmonics of
   // degree ≤ 3, which the harmonic (phase-aware) control variate reads (docs/method.md,
   // "Anisotropy: the harmonic control variate"). O(cells) per leaf at each stage boundary, and
-  // per record with immediate learning; 16 spectra per leaf and 3 per node more (in the memory
-  // budget), and the tables of the cell integrals (≤ 512 KB per shape, counted in bytes() but
-  // not predicted by the budget check of a split). Derived state: not saved with the cache
-  // (radiance_cache::set_harmonics turns them on after loading).
+  // per record with immediate learning; 16 spectra per leaf, 3 per node and the tables of the
+  // cell integrals (≤ 512 KB per shape) more, all in the memory budget. Derived state: not
+  // saved with the cache (radiance_cache::set_harmonics turns them on after loading).
   bool harmonics = false;
 
   // Throws std::invalid_argument with a message naming the bad field.

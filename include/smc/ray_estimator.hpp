@@ -154,7 +154,7 @@ class ray_estimator {
         Spectrum sum = spectrum_traits<Spectrum>::zero();
         bool filled = false;
         std::uint32_t last_node = ~std::uint32_t(0);  // knots in one leaf share its value
-        // harmonic: a_1·Y_1m(-d), the weights of the nodes' dipoles
+        // harmonic: a_1·Y_1m(axis) (the phase's axis at ω_o = -d), the nodes' dipoles' weights
         const bool dipole_knots = config_.phase_aware && harmonic_knots<Phase>();
         float a1y[3] = {0.0f, 0.0f, 0.0f};
         if constexpr (has_zonal_moments_v<Phase>) {

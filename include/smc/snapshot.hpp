@@ -216,6 +216,7 @@ class cache_snapshot {
     if (harmonics_) {  // the stores follow the arrays' capacities too
       store_.reserve(tree.payload_capacity());
       dipole_.reserve(tree.node_capacity());
+      projected_.reserve(tree.payload_capacity());
       store_.resize(tree.leaf_count());
       dipole_.resize(nodes.size());
       projected_.resize(tree.leaf_count());
@@ -223,6 +224,7 @@ class cache_snapshot {
       std::vector<std::array<Spectrum, sh_terms>>().swap(store_);
       std::vector<std::array<Spectrum, 3>>().swap(dipole_);
       std::vector<projection_key>().swap(projected_);
+      sh_ = sh_cell_integral_set();
     }
     for (index n = 0; n < index(nodes.size()); ++n) {
       if (nodes[n].first_child != 0) {
@@ -302,6 +304,11 @@ class cache_snapshot {
   }
   // True if the leaves keep harmonics (rebuild's flag).
   bool harmonics() const { return harmonics_; }
+  // Bytes of the cell-integral tables, now and after one of shape g is added if needed.
+  std::size_t integral_bytes() const { return sh_.bytes(); }
+  std::size_t integral_bytes_with(grid_shape g) const {
+    return sh_.bytes() + (harmonics_ ? sh_.bytes_to_add(g) : 0);
+  }
   // Node n's degree-1 harmonics P_1m (a leaf's; an inner node's the mean of its children's),
   // so that a ray's knot reads ∫ L·Φ ≈ mean + a_1·Σ_m P_1m·Y_1m(axis) of a zonal lobe from
   // them and the mean alone; nullptr without harmonics.

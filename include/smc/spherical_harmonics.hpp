@@ -146,6 +146,13 @@ class sh_cell_integral_set {
     if (it == tables_.end()) it = tables_.emplace(key, sh_cell_integrals(g)).first;
     return &it->second;
   }
+  // Bytes find(g) would add: none if g is tabulated already or not tabulated at all.
+  std::size_t bytes_to_add(grid_shape g) const {
+    if (g.cells() == 0 || g.cells() > max_cells) return 0;
+    return tables_.count(std::make_pair(g.width, g.height))
+               ? 0
+               : std::size_t(g.cells()) * sh_terms * sizeof(float);
+  }
   // Bytes of the tables (their values).
   std::size_t bytes() const {
     std::size_t b = 0;

@@ -16,7 +16,7 @@
 //   harmonic: for a zonal lobe (moments()) and a leaf with its spherical-harmonic projection
 //            P_lm: g = (L_SH + δ)·Φ with L_SH = Σ P_lm·Y_lm and δ = g̃(axis) - L_SH(axis) (the
 //            projection shifted to the cache's value where a sharp lobe peaks), G = Σ a_l·P_lm·
-//            Y_lm(axis) + δ, exact by Funk-Hecke; p the mixture with ε raised for sharp lobes.
+//            Y_lm(axis) + a_0·δ, exact by Funk-Hecke; p the mixture with ε raised for sharp lobes.
 //            O(1) per vertex (docs/method.md, "Anisotropy: the harmonic control variate").
 // is0 strategies sample p_lobe (ε = 1); cv0 strategies have g = G = 0.
 //
@@ -58,40 +58,13 @@ inline constexpr float min_product_defensive = 1e-3f;
 
 enum class vertex_form { lobe, cache, product, harmonic };
 
-// A zonal lobe at one ω_o, with what the harmonic form reads at its axis.
-struct zonal_frame {
-  zonal_moments zonal;
-  glm::vec2 st;        // (s, t) of the axis
-  float y[sh_terms];   // Y_lm(axis)
-  float ay[sh_terms];  // (a_l - a_0)·Y_lm(axis): ∫ L_SH·Φ - a_0·L_SH(axis) = Σ P_lm·ay_lm
-  template <typename Lobe>
-  static zonal_frame of(const Lobe& lobe, const glm::vec3& wo) {
-    zonal_frame f{lobe.moments(wo), {}, {}, {}};
-    f.st = direction_to_st(f.zonal.axis);
-    sh_basis(f.zonal.axis, f.y);
-    for (int i = 0; i < sh_terms; ++i) f.ay[i] = (f.zonal.a[sh_band(i)] - f.zonal.a[0]) * f.y[i];
-    return f;
-  }
-};
-
-// G of the harmonic form, ∫ (L_SH + δ)·Φ = a_0·g̃(axis) + Σ_lm (a_l - a_0)·P_lm·Y_lm(axis)
-// (Funk-Hecke; a_0 = ∫ Φ, 1 up to rounding), g̃ of the given order; the leaf must keep
-// harmonics.
-template <cv_order Order, typename Spectrum>
-Spectrum harmonic_integral(const leaf_view<Spectrum>& leaf, const zonal_frame& f) {
-  const Spectrum* P = leaf.harmonics();
-  assert(P);
-  Spectrum sum = scale(leaf.template cached_radiance_at<Order>(f.st), f.zonal.a[0]);
-  for (int i = 1; i < sh_terms; ++i) sum = sum + scale(P[i], f.ay[i]);
-  return sum;
-}
-
 // The harmonic form's ε from the lobe's moments (docs/results.md, "Anisotropy: the harmonic
 // control variate"): the cache's density ignores Φ, and with g = (L_SH + δ)·Φ the residual
-// follows Φ, so from |g| = a_1 = 0.1 on the lobe alone is sampled (ε = 1, measured best at
-// g = 0.1 … 0.9 and -0.3); below, ε rises linearly from the given one.
+// follows Φ, so a lobe whose sharpness a = max(|a_1|, |a_2|) is at least 0.1 is sampled alone
+// (ε = 1, measured best at g = 0.1 … 0.9 and -0.3); below, ε = max(given ε, 10·a).
 inline float harmonic_defensive(float eps, const zonal_moments& m) {
-  const float a = std::abs(m.a[1]) * 10.0f;
+  const float a1 = std::abs(m.a[1]), a2 = std::abs(m.a[2]);
+  const float a = 10.0f * (a1 > a2 ? a1 : a2);
   return eps > a ? eps : (a < 1.0f ? a : 1.0f);
 }
 
@@ -167,7 +140,7 @@ class vertex_distribution {
       return;
     }
     if (form_ == vertex_form::harmonic) {
-      if constexpr (has_zonal_moments_v<Lobe>) init_harmonic(zonal_frame::of(lobe, wo_));
+      if constexpr (has_zonal_moments_v<Lobe>) init_harmonic();
       return;
     }
     if (form_ != vertex_form::product) return;
@@ -278,14 +251,26 @@ class vertex_distribution {
       return vertex_form::cache;
     return form;
   }
-  void init_harmonic(const zonal_frame& f) {
-    zonal_ = f.zonal;
+  // G = a_0·g̃(axis) + Σ_lm (a_l - a_0)·P_lm·Y_lm(axis) = ∫ (L_SH + δ)·Φ (Funk-Hecke; a_0 = ∫ Φ,
+  // 1 up to rounding) and δ = g̃(axis) - L_SH(axis), g̃ of the strategy's order.
+  void init_harmonic() {
+    zonal_ = lobe_->moments(wo_);
     if (eps_ < 1.0f) eps_ = harmonic_defensive(eps_, zonal_);
     if constexpr (order != cv_order::none) {
-      G_ = harmonic_integral<order>(leaf_, f);
-      delta_ = leaf_.template cached_radiance_at<order>(f.st) - sh_evaluate(leaf_.harmonics(), f.y);
+      const Spectrum* P = leaf_.harmonics();
+      float y[sh_terms];
+      sh_basis(zonal_.axis, y);
+      Spectrum at = scale(P[0], y[0]), conv = spectrum_traits<Spectrum>::zero();
+      for (int i = 1; i < sh_terms; ++i) {
+        at = at + scale(P[i], y[i]);
+        conv = conv + scale(P[i], (zonal_.a[sh_band(i)] - zonal_.a[0]) * y[i]);
+      }
+      const Spectrum cached = leaf_.template cached_radiance<order>(zonal_.axis);
+      G_ = scale(cached, zonal_.a[0]) + conv;
+      delta_ = cached - at;
     }
   }
+
   // g(ω) = (L_SH(ω) + δ)·Φ(ω).
   Spectrum harmonic_control(const sample_result& s) const {
     float y[sh_terms];
