@@ -178,9 +178,7 @@ class inscatter_estimator
   template <typename Phase>
   distribution_type<Phase> distribution(const glm::vec3& x, const glm::vec3& wo,
                                         const Phase& phase) const {
-    return distribution_type<Phase>(cache_.view(x), phase, wo, eps_,
-                                    harmonic_ ? vertex_form::harmonic : vertex_form::cache,
-                                    nullptr);
+    return distribution_at(cache_.view(x), phase, wo);
   }
   // The same, phase-aware: the harmonic form where it applies, else the product form, for which
   // `table` receives Φ(ω_o, ·) at the leaf's cell centres (made empty, and the cache form used,
@@ -191,7 +189,14 @@ class inscatter_estimator
     const leaf_view<Spectrum> l = cache_.view(x);
     return distribution_at(l, phase, safe_normalize(wo), table);
   }
-  // The same at a located leaf; the table is refilled only if it holds another shape or ω_o.
+  // The same two at a located leaf (ω_o unit where a table is given); the table is refilled
+  // only if it holds another shape or ω_o.
+  template <typename Phase>
+  distribution_type<Phase> distribution_at(const leaf_view<Spectrum>& l, const Phase& phase,
+                                           const glm::vec3& wo) const {
+    return distribution_type<Phase>(
+        l, phase, wo, eps_, harmonic_ ? vertex_form::harmonic : vertex_form::cache, nullptr);
+  }
   template <typename Phase>
   distribution_type<Phase> distribution_at(const leaf_view<Spectrum>& l, const Phase& phase,
                                            const glm::vec3& wo, lobe_table& table) const {

@@ -211,8 +211,10 @@ class radiance_cache {
     } else {
       if (!finite_position(r.position)) return reject();
       n = tree_.locate(r.position).leaf;
-      cell = cell_of_direction(r.direction, tree_.payload(n).shape());
-      before = tree_.payload(n).coefficient(cell);
+      if (config_.harmonics) {  // the snapshot follows the changed cell (refresh_leaf)
+        cell = cell_of_direction(r.direction, tree_.payload(n).shape());
+        before = tree_.payload(n).coefficient(cell);
+      }
       if (!tree_.payload(n).template record<Order>(r.direction, r.radiance)) return reject();
     }
     if (r.residual2) tree_.payload(n).record_residual(*r.residual2);

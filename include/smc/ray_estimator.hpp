@@ -155,7 +155,7 @@ class ray_estimator {
         bool filled = false;
         std::uint32_t last_node = ~std::uint32_t(0);  // knots in one leaf share its value
         // harmonic: a_1·Y_1m(axis) (the phase's axis at ω_o = -d), the nodes' dipoles' weights
-        const bool dipole_knots = config_.phase_aware && harmonic_knots<Phase>();
+        const bool dipole_knots = harmonic_knots<Phase>();
         float a1y[3] = {0.0f, 0.0f, 0.0f};
         if constexpr (has_zonal_moments_v<Phase>) {
           if (dipole_knots) {
@@ -275,12 +275,8 @@ class ray_estimator {
     const std::uint32_t n = snap.is_leaf(seg.leaf[j]) ? seg.leaf[j] : snap.locate(seg.position[j]);
     const leaf_view<Spectrum> l = snap.view(n);
     const glm::vec3 wo = -seg.direction;
-    if (inscatter_.phase_aware()) {
-      if (table) return inscatter_.distribution_at(l, phase, wo, *table);
-      if (inscatter_.uses_harmonics(l, phase))
-        return {l, phase, wo, inscatter_.defensive(), vertex_form::harmonic, nullptr};
-    }
-    return {l, phase, wo, inscatter_.defensive()};
+    if (inscatter_.phase_aware() && table) return inscatter_.distribution_at(l, phase, wo, *table);
+    return inscatter_.distribution_at(l, phase, wo);
   }
   template <typename Phase>
   distribution_type<Phase> distribution(const segment&, std::uint32_t, const Phase&&,
@@ -307,8 +303,8 @@ class ray_estimator {
   }
 
  private:
-  // True where knots read the nodes' dipoles: the harmonic method, a zonal phase, a cache
-  // keeping harmonics.
+  // True where knots read the nodes' dipoles: phase-aware by the harmonic method, a zonal
+  // phase, a cache keeping harmonics.
   template <typename Phase>
   bool harmonic_knots() const {
     return has_zonal_moments_v<Phase> && inscatter_.method() == phase_method::harmonic &&

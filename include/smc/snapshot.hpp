@@ -193,8 +193,7 @@ class cache_snapshot {
            (harmonics ? sizeof(std::array<Spectrum, 3>) : 0);
   }
   static constexpr std::size_t bytes_per_leaf(bool harmonics) {
-    return sizeof(leaf_header<Spectrum>) +
-           (harmonics ? sizeof(std::array<Spectrum, sh_terms>) + sizeof(projection_key) : 0);
+    return sizeof(leaf_header<Spectrum>) + (harmonics ? sizeof(leaf_harmonics) : 0);
   }
 
   // Rebuilds every array from the octree (O(nodes)); capacities follow the octree's, so that
@@ -207,23 +206,16 @@ class cache_snapshot {
     ++epoch_.value;
     bounds_ = tree.bounds();
     const auto& nodes = tree.nodes();
-    child_.reserve(tree.node_capacity());
-    node_.reserve(tree.node_capacity());
-    leaf_.reserve(tree.payload_capacity());
-    child_.resize(nodes.size());
-    node_.resize(nodes.size());
-    leaf_.resize(tree.leaf_count());
+    const std::size_t node_cap = tree.node_capacity(), leaf_cap = tree.payload_capacity();
+    fit(child_, node_cap, nodes.size());
+    fit(node_, node_cap, nodes.size());
+    fit(leaf_, leaf_cap, tree.leaf_count());
     if (harmonics_) {  // the stores follow the arrays' capacities too
-      store_.reserve(tree.payload_capacity());
-      dipole_.reserve(tree.node_capacity());
-      projected_.reserve(tree.payload_capacity());
-      store_.resize(tree.leaf_count());
-      dipole_.resize(nodes.size());
-      projected_.resize(tree.leaf_count());
+      fit(store_, leaf_cap, tree.leaf_count());
+      fit(dipole_, node_cap, nodes.size());
     } else {
-      std::vector<std::array<Spectrum, sh_terms>>().swap(store_);
-      std::vector<std::array<Spectrum, 3>>().swap(dipole_);
-      std::vector<projection_key>().swap(projected_);
+      decltype(store_)().swap(store_);
+      decltype(dipole_)().swap(dipole_);
       sh_ = sh_cell_integral_set();
     }
     for (index n = 0; n < index(nodes.size()); ++n) {
@@ -233,7 +225,8 @@ class cache_snapshot {
         const index slot = nodes[n].payload;
         child_[n] = leaf_bit | slot;
         const auto& c = tree.payload(n);
-        leaf_[slot].assign(c, n, integrals(c.shape()), harmonics_ ? store_[slot].data() : nullptr,
+        leaf_[slot].assign(c, n, integrals(c.shape()),
+                           harmonics_ ? store_[slot].value.data() : nullptr,
                            harmonics_ && !projected(slot, c));
         node_[n] = summary(leaf_[slot]);
         if (harmonics_) set_dipole(n, leaf_[slot]);
@@ -320,9 +313,8 @@ class cache_snapshot {
   std::size_t bytes() const {
     return child_.capacity() * sizeof(index) + node_.capacity() * sizeof(node_summary<Spectrum>) +
            leaf_.capacity() * sizeof(leaf_header<Spectrum>) + grid_.capacity() * sizeof(index) +
-           store_.capacity() * sizeof(std::array<Spectrum, sh_terms>) +
-           dipole_.capacity() * sizeof(std::array<Spectrum, 3>) +
-           projected_.capacity() * sizeof(projection_key) + sh_.bytes();
+           store_.capacity() * sizeof(leaf_harmonics) +
+           dipole_.capacity() * sizeof(std::array<Spectrum, 3>) + sh_.bytes();
   }
   // The grid's size in bytes for an octree whose deepest leaf is at `depth`.
   static std::size_t grid_bytes_for(std::uint32_t depth) {
@@ -333,13 +325,19 @@ class cache_snapshot {
 
  private:
   index first_child(index n) const { return child_[n] < leaf_bit ? child_[n] : index(0); }
+  // v with at least `capacity` reserved and n elements.
+  template <typename V>
+  static void fit(V& v, std::size_t capacity, std::size_t n) {
+    v.reserve(capacity);
+    v.resize(n);
+  }
   const sh_cell_integrals* integrals(grid_shape g) { return harmonics_ ? sh_.find(g) : nullptr; }
   // True if slot's store already holds the projection of leaf c as it is (the same cells, no
   // record since), which the rebuild then keeps; records the key otherwise. A stale
   // projection could only loosen the harmonic form, never bias it (docs/method.md).
   bool projected(index slot, const directional_cache<Spectrum>& c) {
     const projection_key key{c.control_variate().data(), c.counter_sum(), c.shape()};
-    projection_key& old = projected_[slot];
+    projection_key& old = store_[slot].key;
     const bool same =
         old.cells == key.cells && old.counter_sum == key.counter_sum && old.shape == key.shape;
     old = key;
@@ -422,15 +420,18 @@ class cache_snapshot {
   glm::vec3 grid_cell_{1.0f}, grid_scale_{1.0f};
   change_counter epoch_;
   bool harmonics_ = false;
-  sh_cell_integral_set sh_;                            // cell integrals of the shapes met
-  std::vector<std::array<Spectrum, sh_terms>> store_;  // per leaf slot: P_lm (harmonics)
-  std::vector<std::array<Spectrum, 3>> dipole_;        // per node: P_1m (harmonics)
-  struct projection_key {                              // what a slot's projection was made from
+  sh_cell_integral_set sh_;                      // cell integrals of the shapes met
+  std::vector<std::array<Spectrum, 3>> dipole_;  // per node: P_1m (harmonics)
+  struct projection_key {                        // what a slot's projection was made from
     const Spectrum* cells = nullptr;
     std::uint64_t counter_sum = 0;
     grid_shape shape{0, 0};
   };
-  std::vector<projection_key> projected_;  // per leaf slot (harmonics)
+  struct leaf_harmonics {  // per leaf slot (harmonics): P_lm and what they were made from
+    std::array<Spectrum, sh_terms> value;
+    projection_key key;
+  };
+  std::vector<leaf_harmonics> store_;
 };
 
 }  // namespace smc
