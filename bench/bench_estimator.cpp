@@ -32,7 +32,7 @@ glm::vec3 region_point(pcg32& rng, float size) {
 
 // A cache refined down to depth d around the (-1, -1, -1) corner.
 radiance_cache<glm::vec3> trained_cache(std::uint32_t depth) {
-  radiance_cache_config c;
+  radiance_cache_config c = radiance_cache_config::paper();  // no directional cap
   c.threshold = 4.0;
   c.max_depth = depth;
   radiance_cache<glm::vec3> cache(c);

@@ -50,7 +50,7 @@ std::vector<double> study(field_kind f, const options& opt, const std::vector<lo
   const glm::dvec3 exact = smc_test::exact_integral(f, iso, wo);
   std::vector<double> mse(checkpoints.size(), 0.0);
   for (int r = 0; r < opt.runs; ++r) {
-    radiance_cache_config c;
+    radiance_cache_config c = radiance_cache_config::paper();
     c.threshold = opt.threshold;
     c.max_depth = 6;
     radiance_cache<glm::vec3> cache(c);

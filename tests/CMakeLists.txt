@@ -18,6 +18,7 @@ set(SMC_TESTS
   test_radiance_cache
   test_estimator
   test_vertex_distribution
+  test_vertex_policy
   test_ray_estimator
   test_surface
   test_spectrum

@@ -1,5 +1,5 @@
 // Whether two radiance caches hold the same state: the same octree and, leaf by leaf, the same
-// coefficients, PDF coefficients, counters and residual moments, bit for bit (determinism
+// coefficients, PDF coefficients, counters, residual moments and vertex-policy choices, bit for bit (determinism
 // tests: thread counts, wavefront against recursive).
 #pragma once
 
@@ -21,6 +21,8 @@ bool same_cache(const smc::radiance_cache<Spectrum>& a, const smc::radiance_cach
       eq &= o.coefficient(k) == leaf.coefficient(k) &&
             o.pdf_coefficient(k) == leaf.pdf_coefficient(k) && o.counter(k) == leaf.counter(k);
     eq &= o.residual_second_moment() == leaf.residual_second_moment();
+    eq &= o.policy().count() == leaf.policy().count() && o.choice().use == leaf.choice().use &&
+          o.choice().beta == leaf.choice().beta;
   });
   return eq;
 }

@@ -26,10 +26,12 @@ namespace {
 
 constexpr double kBatchZ = smc_test::batch_stat::z_threshold;
 
+// The strategies themselves: the vertex policy off (tests/test_vertex_policy.cpp tests it).
 radiance_cache_config test_config(double threshold = 32.0) {
   radiance_cache_config c;
   c.threshold = threshold;
   c.max_depth = 4;
+  c.policy.enabled = false;
   return c;
 }
 

@@ -44,9 +44,10 @@ void feed(radiance_cache<glm::vec3>& cache, pcg32& rng, int n, bool clustered = 
   }
 }
 
+// The paper's coupled 5D split at every depth (these tests follow its shapes and counts).
 radiance_cache_config config(double threshold, std::uint32_t depth = 8,
                              std::size_t budget = std::size_t(1) << 30) {
-  radiance_cache_config c;
+  radiance_cache_config c = radiance_cache_config::paper();
   c.threshold = threshold;
   c.max_depth = depth;
   c.memory_budget = budget;

@@ -25,9 +25,11 @@ radiance_cache_config config() {
 
 // `stages` stages of `per_stage` paths, path k recorded by thread k % threads; the merge uses
 // merge_threads threads. Returns the final cache.
-radiance_cache<glm::vec3> learn(unsigned threads, unsigned merge_threads, int stages,
-                                int per_stage) {
-  radiance_cache<glm::vec3> cache(config());
+radiance_cache<glm::vec3> learn(unsigned threads, unsigned merge_threads, int stages, int per_stage,
+                                bool policy = false) {
+  radiance_cache_config cfg = config();
+  cfg.policy.enabled = policy;
+  radiance_cache<glm::vec3> cache(cfg);
   const inscatter_estimator<is1_cv2> est(cache);
   const isotropic_phase iso;
   std::vector<staged_recorder<glm::vec3>> buffers(threads);
@@ -65,6 +67,10 @@ TEST_CASE("staged merge: identical caches for 1 and 2 threads (threads)", "[reco
   CHECK(one.stats().records == 6u * 4000u * 2u);
   CHECK(smc_test::same_cache(one, two));
   CHECK(smc_test::same_cache(one, two_serial_merge));
+  // with the vertex policy (plain leaves record only their exploring vertices)
+  const auto one_p = learn(1, 1, 6, 4000, true), two_p = learn(2, 2, 6, 4000, true);
+  CHECK(one_p.stats().records > 0);
+  CHECK(smc_test::same_cache(one_p, two_p));
 }
 
 TEST_CASE("a stage's queries see one immutable cache (threads)", "[recorder]") {
@@ -177,6 +183,6 @@ TEST_CASE("a record kept across a merge in which its leaf split is stale, counte
   CHECK(merge_stage(cache, late).records == 1);
 }
 
-TEST_CASE("a staged record is 48 bytes for RGB float", "[recorder]") {
-  CHECK(sizeof(staged_record<glm::vec3>) == 48);
+TEST_CASE("a staged record is 72 bytes for RGB float", "[recorder]") {
+  CHECK(sizeof(staged_record<glm::vec3>) == 72);
 }

@@ -504,6 +504,7 @@ TEST_CASE("ray-cv: the cache on the camera segment only by default under free fl
     render_options o = small("is1_cv2", kind, 3);
     o.integrator.deep = deep;
     o.integrator.cache_bounces = bounces;
+    o.cache.policy.enabled = false;  // every cached vertex records
     return o;
   };
   auto records_per_path = [&](const world& scene, const render_options& o) {

@@ -251,7 +251,7 @@ TEST_CASE("a version 1 file (no directional depth, no residual moments) still lo
   const auto loaded = load_string(with_checksum(v1));
   CHECK(loaded.stats().nodes == cache.stats().nodes);
   CHECK(loaded.stats().records == cache.stats().records);
-  CHECK(loaded.config().max_directional_depth == radiance_cache_config().max_directional_depth);
+  CHECK(loaded.config().max_directional_depth == 12u);  // version 1: the coupled split
   const glm::vec3 x(0.1f, 0.2f, 0.3f), w = glm::normalize(glm::vec3(1, 2, 3));
   CHECK(loaded.leaf(loaded.leaf_at(x)).pdf(w) == cache.leaf(cache.leaf_at(x)).pdf(w));
   CHECK(loaded.leaf(loaded.leaf_at(x)).residual_count() == 0);

@@ -23,7 +23,7 @@ const glm::vec3 kNormal = glm::normalize(glm::vec3(0.3f, 0.8f, -0.5f));
 const glm::vec3 kWo = glm::normalize(glm::vec3(0.1f, 0.7f, 0.4f));
 
 radiance_cache_config test_config() {
-  radiance_cache_config c;
+  radiance_cache_config c = radiance_cache_config::paper();
   c.threshold = 32.0;
   c.max_depth = 4;
   return c;

@@ -22,7 +22,8 @@ radiance_cache_config test_config() {
   radiance_cache_config c;
   c.threshold = 32.0;
   c.max_depth = 3;
-  c.harmonics = true;  // for the harmonic form (the others do not read them)
+  c.harmonics = true;        // for the harmonic form (the others do not read them)
+  c.policy.enabled = false;  // the distributions themselves
   return c;
 }
 

@@ -137,6 +137,18 @@ int main(int argc, char** argv) {
         "time %.3f s, %d spp, %.3g paths/s, %.3g vertices/s, %.2f vertices/path, max weight %.1f\n",
         secs, session.spp(), double(st.paths) / secs, double(st.vertices) / secs,
         double(st.vertices) / double(st.paths), double(st.max_weight));
+    if (session.uses_cache()) {  // the vertex policy's choices, per bounce
+      std::printf("in-scatter vertices (cache / lobe sampling / plain / no cache read):");
+      for (int b = 0; b < render::path_stats::bounce_rows; ++b) {
+        const auto& u = st.uses[b];
+        const double n = double(u[0] + u[1] + u[2] + u[3]);
+        if (!(n > 0.0)) continue;
+        std::printf("%s bounce %d%s %.0f%%/%.0f%%/%.0f%%/%.0f%%", b ? ";" : "", b,
+                    b == render::path_stats::bounce_rows - 1 ? "+" : "", 100.0 * double(u[0]) / n,
+                    100.0 * double(u[1]) / n, 100.0 * double(u[2]) / n, 100.0 * double(u[3]) / n);
+      }
+      std::printf("\n");
+    }
     if (session.uses_cache() && !immediate)
       std::printf(
           "staged records: peak %zu per stage of %d spp, %zu B each (%.2f MB)\n",

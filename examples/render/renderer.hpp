@@ -48,20 +48,14 @@ inline mean_estimate mean_of_passes(const std::vector<double>& m) {
 enum class learning_mode { staged, immediate };
 
 struct render_options {
-  // The reference renderer's cache: smaller than the library's default (spatial depth 4,
-  // directional resolution capped at 16 × 8, T = 128), the fastest at equal time on the
-  // test-bed (docs/results.md, "Equal time").
-  render_options() {
-    cache.threshold = 128.0;
-    cache.max_depth = 4;
-    cache.max_directional_depth = 3;
-  }
   int width = 64, height = 64;
   learning_mode learning = learning_mode::staged;
   int stage_spp = 1;  // passes per stage (staged learning)
   std::string strategy = "is1_cv2";
   integrator_settings integrator;
-  smc::radiance_cache_config cache;  // bounds are set to the medium's box
+  // the library's defaults (spatial depth 4, directional resolution capped at 16 × 8, T = 128:
+  // the fastest at equal time, docs/results.md "Equal time"); bounds: the medium's box
+  smc::radiance_cache_config cache;
   std::uint64_t seed = 1;
   int threads = 1;
   int tile = 8;

@@ -121,6 +121,50 @@ inline const std::vector<setting>& settings_table() {
           "phase-aware: harmonic (spherical harmonics convolved with the phase, O(1) per vertex) | "
           "product (cell-constant c_k x phase(w_k), q_k x phase(w_k) sampling, O(cells))",
           "product"),
+      choice<bool>(
+          "policy", [](S& s) -> bool& { return s.options.cache.policy.enabled; },
+          {{"on", true}, {"off", false}},
+          "the vertex policy: each leaf learns whether its in-scatter vertices use the cache, "
+          "sample the phase function or are plain MC, and its control variate's weight beta "
+          "(off: the strategy everywhere)",
+          "off"),
+      [] {  // the vertex policy's uses besides the cache
+        setting e;
+        e.name = "policy-uses";
+        e.values = "all | beta | no-plain | no-lobe";
+        e.help =
+            "the vertex policy's uses: all (cache, lobe sampling, plain), beta (the cache with "
+            "its learned beta only), no-plain, no-lobe";
+        e.type = "TEXT in " + e.values;
+        e.example = "beta";
+        e.set = [](S& s, const std::string& v) {
+          auto& p = s.options.cache.policy;
+          if (v == "all" || v == "beta" || v == "no-plain" || v == "no-lobe") {
+            p.lobe_sampling = v == "all" || v == "no-plain";
+            p.plain = v == "all" || v == "no-lobe";
+          } else {
+            throw std::invalid_argument(
+                "policy-uses: expected all | beta | no-plain | no-lobe, got '" + v + "'");
+          }
+        };
+        e.get = [](const S& s) {
+          const auto& p = s.options.cache.policy;
+          return std::string(p.lobe_sampling ? (p.plain ? "all" : "no-plain")
+                                             : (p.plain ? "no-lobe" : "beta"));
+        };
+        return e;
+      }(),
+      number<float>(
+          "policy-hysteresis", [](S& s) -> float& { return s.options.cache.policy.hysteresis; },
+          0.0f, 100.0f, "the vertex policy: a switch must be (1 + this) times as efficient", "0.5"),
+      number<std::uint32_t>(
+          "policy-window", [](S& s) -> std::uint32_t& { return s.options.cache.policy.window; }, 1u,
+          1u << 30, "the vertex policy: estimates its means average over", "4096"),
+      choice<bool>(
+          "policy-beta", [](S& s) -> bool& { return s.options.cache.policy.learn_beta; },
+          {{"learn", true}, {"one", false}},
+          "the vertex policy's control weight beta: learn (per leaf) | one (the strategy's)",
+          "one"),
       flag(
           "nee", [](S& s) -> bool& { return s.options.integrator.nee; },
           "next-event estimation of the emitters (MIS, balance heuristic); free-flight and "

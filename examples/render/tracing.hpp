@@ -6,6 +6,7 @@
 #include "scene.hpp"
 
 #include <smc/random.hpp>
+#include <smc/vertex_policy.hpp>
 
 #include <algorithm>
 #include <cmath>
@@ -70,11 +71,29 @@ struct path_stats {
   std::uint64_t vertices = 0;  // estimator queries (collisions, steps, forced scatterings)
   std::uint64_t segments = 0;  // ray-cv: segments estimated (camera rays included)
   float max_weight = 0.0f;     // largest Φ/p seen (the importance weight vs. the phase function)
+  // in-scatter vertices by scattering events before them (the last row: that many or more) and
+  // by what they did: the vertex policy's cache, lobe sampling, plain (smc::vertex_use), and
+  // plain MC where the settings read no cache
+  static constexpr int bounce_rows = 4;
+  enum use_column { use_cache, use_lobe, use_plain, use_none, use_columns };
+  std::uint64_t uses[bounce_rows][use_columns] = {};
   void merge(const path_stats& o) {
     paths += o.paths;
     vertices += o.vertices;
     segments += o.segments;
     max_weight = std::max(max_weight, o.max_weight);
+    for (int b = 0; b < bounce_rows; ++b)
+      for (int u = 0; u < use_columns; ++u) uses[b][u] += o.uses[b][u];
+  }
+  // One in-scatter vertex after `bounce` scattering events.
+  template <typename Sample>
+  void count_use(const Sample& s, int bounce) {
+    const int row = bounce < bounce_rows - 1 ? bounce : bounce_rows - 1;
+    const int col = s.use == smc::vertex_use::plain           ? use_plain
+                    : !s.reads_cache()                        ? use_none
+                    : s.use == smc::vertex_use::lobe_sampling ? use_lobe
+                                                              : use_cache;
+    ++uses[row < 0 ? 0 : row][col];
   }
 };
 

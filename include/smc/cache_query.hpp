@@ -16,10 +16,12 @@ class cache_query {
  public:
   // From a cache (implicit: an estimator is built from the cache it reads).
   cache_query(const radiance_cache<Spectrum>& cache)  // NOLINT(google-explicit-constructor)
-      : snapshot_(&cache.snapshot()), tree_(&cache.tree()) {}
+      : snapshot_(&cache.snapshot()), tree_(&cache.tree()), config_(&cache.config()) {}
   cache_query(const radiance_cache<Spectrum>&&) = delete;  // dangles
 
   const cache_snapshot<Spectrum>& snapshot() const { return *snapshot_; }
+  // The cache's vertex policy settings (its leaves' choices are in the snapshot).
+  const vertex_policy_config& policy() const { return config_->policy; }
   // The leaf at x, located once (x outside the bounds is clamped into them and counted).
   leaf_view<Spectrum> view(const glm::vec3& x) const {
     tree_->count_if_outside(x);
@@ -38,6 +40,7 @@ class cache_query {
  private:
   const cache_snapshot<Spectrum>* snapshot_;
   const typename radiance_cache<Spectrum>::tree_type* tree_;
+  const radiance_cache_config* config_;
 };
 
 }  // namespace smc

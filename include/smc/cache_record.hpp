@@ -5,6 +5,7 @@
 
 #include "smc/bspline_grid.hpp"
 #include "smc/spectrum.hpp"
+#include "smc/vertex_policy.hpp"
 
 #include <cstdint>
 #include <optional>
@@ -30,6 +31,8 @@ struct cache_record {
   std::optional<record_hint<Spectrum>> hint{};
   // mean over channels of the estimate's squared residual (splitting.hpp), if it made one
   std::optional<float> residual2{};
+  // the estimate's terms for its leaf's vertex policy (vertex_policy.hpp), if it made one
+  std::optional<policy_sample> policy{};
 };
 
 }  // namespace smc

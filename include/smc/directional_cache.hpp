@@ -6,7 +6,8 @@
 //   C_k : a record counter.
 // Queries: sample(u) → (ω, pdf), pdf(ω), cached_radiance(ω) = g̃(ω), mean() = G.
 // The leaf also learns the second moment of its estimators' residuals (record_residual), which
-// roulette and splitting read (splitting.hpp).
+// roulette and splitting read (splitting.hpp), and the moments of its vertex policy
+// (record_policy, update_choice: vertex_policy.hpp).
 //
 // record(ω, L), exactly as method.md, "Directional cache":
 //   1. g̃ = the control variate in use at ω, evaluated before the update (bilinear for cv2,
@@ -31,6 +32,7 @@
 #include "smc/direction.hpp"
 #include "smc/partial_sum_tree.hpp"
 #include "smc/spectrum.hpp"
+#include "smc/vertex_policy.hpp"
 
 #include <algorithm>
 #include <cassert>
@@ -239,6 +241,13 @@ class directional_cache {
     residual_m2_ += (r2 - residual_m2_) / float(n + 1);
     if (residual_count_ != std::numeric_limits<std::uint32_t>::max()) ++residual_count_;
   }
+  // The vertex policy: one estimate's terms, and the choice for the next stage from them.
+  void record_policy(const policy_sample& s, const vertex_policy_config& cfg) {
+    policy_.add(s, cfg.window);
+  }
+  void update_choice(const vertex_policy_config& cfg) { choice_ = policy_.choose(choice_, cfg); }
+  const policy_moments& policy() const { return policy_; }
+  const vertex_choice& choice() const { return choice_; }
   void set_residual_moment(float m2, std::uint32_t count) {
     residual_m2_ = m2 >= 0.0f && std::isfinite(m2) ? m2 : 0.0f;
     residual_count_ = count;
@@ -275,6 +284,7 @@ class directional_cache {
       counter_sum_ += C;
     }
     residual_count_ = residual_count_ / std::max<counter_type>(d, 1);
+    policy_.divide_count(d);
   }
 
   // Bytes of the allocations behind this cache (capacities), with and without the object.
@@ -317,6 +327,8 @@ class directional_cache {
   std::uint32_t zero_q_cells_ = 0;
   float residual_m2_ = 0.0f;
   std::uint32_t residual_count_ = 0;
+  policy_moments policy_;
+  vertex_choice choice_;
   bool force_uniform_ = false;
 };
 

@@ -40,10 +40,18 @@
 #include <cassert>
 #include <cstdint>
 #include <optional>
+#include <type_traits>
+#include <utility>
 
 namespace smc {
 
 namespace detail {
+
+template <typename Sample, typename = void>
+struct has_policy_state : std::false_type {};
+template <typename Sample>
+struct has_policy_state<Sample, std::void_t<decltype(std::declval<const Sample&>().policy)>>
+    : std::true_type {};
 
 // Mean over channels of v², the squared residual a leaf learns (splitting.hpp).
 template <typename Spectrum>
@@ -59,10 +67,20 @@ float mean_square(const Spectrum& v) {
 }
 
 // The record of sample s (a vertex or step sample with a hint) for the traced L, whose estimate
-// left `residual` (the leaf learns its mean square).
+// left `residual` (the leaf learns its mean square) and, for a vertex of a leaf with a policy,
+// the policy's terms.
 template <typename Sample, typename Spectrum>
 cache_record<Spectrum> record_of(const Sample& s, const Spectrum& L, const Spectrum& residual) {
-  return {s.position, s.wi, L, s.hint, mean_square(residual)};
+  cache_record<Spectrum> r{s.position, s.wi, L, s.hint, mean_square(residual)};
+  if constexpr (has_policy_state<Sample>::value) {
+    if (s.policy) {
+      policy_sample t;
+      if (policy_terms(Spectrum(scale(L, s.factor)), s.policy->G, s.policy->g, s.pdf,
+                       s.policy->mixture_pdf, s.policy->lobe_pdf, t))
+        r.policy = t;
+    }
+  }
+  return r;
 }
 
 // finish() = record() + value(), shared by the estimators (CRTP: value() is the derived's).
@@ -91,6 +109,15 @@ class recording_estimator {
 
 }  // namespace detail
 
+// What a vertex's leaf policy learns from its sample (vertex_policy.hpp): G and g before the
+// control weight β, and the candidate densities at ω_i.
+template <typename Spectrum>
+struct vertex_policy_state {
+  Spectrum G, g;
+  float mixture_pdf;  // the strategy's mixture
+  float lobe_pdf;     // the lobe alone
+};
+
 // One vertex estimate's state after begin(): everything finish() needs.
 template <typename Spectrum>
 struct vertex_sample {
@@ -99,9 +126,11 @@ struct vertex_sample {
   glm::vec3 wi;                               // the direction to trace
   float pdf;                                  // p(ω_i) > 0
   float factor;                               // Φ(ω_o, ω_i): f = L·factor
-  Spectrum G;                                 // ∫ g
-  Spectrum g;                                 // g(ω_i)
+  Spectrum G;                                 // ∫ g (times the policy's β)
+  Spectrum g;                                 // g(ω_i) (times β)
   std::optional<record_hint<Spectrum>> hint;  // the leaf state read (none: no leaf read)
+  std::optional<vertex_policy_state<Spectrum>> policy{};  // a leaf that learns its policy
+  vertex_use use = vertex_use::cache;  // the leaf's choice that made it (vertex_policy.hpp)
 
   const glm::vec3& direction() const { return wi; }
   // false for a begin_phase() sample: no leaf read, nothing to record
@@ -120,11 +149,11 @@ struct vertex_sample {
   float weight() const { return factor / pdf; }
 };
 
-// The sample of distribution d at x for u (a vertex_distribution's draw, g and G with it).
+// The sample of distribution d at x for its draw r (g and G with it).
 template <typename Distribution>
-auto sample_vertex(const glm::vec3& x, const Distribution& d, const glm::vec3& u) {
+auto sample_vertex(const glm::vec3& x, const Distribution& d,
+                   const typename Distribution::sample_result& r) {
   using Spectrum = typename Distribution::spectrum;
-  const auto r = d.sample(u);
   const leaf_view<Spectrum>& l = d.leaf();
   const Spectrum cached = d.cached_radiance_at(r.st);  // g̃(ω_i): the record's, and g's (cache)
   return vertex_sample<Spectrum>{x,
@@ -135,6 +164,11 @@ auto sample_vertex(const glm::vec3& x, const Distribution& d, const glm::vec3& u
                                  d.integral(),
                                  d.control(r, cached),
                                  record_hint<Spectrum>{l.node(), l.shape(), r.cell, cached}};
+}
+// The same for u (a vertex_distribution's draw).
+template <typename Distribution>
+auto sample_vertex(const glm::vec3& x, const Distribution& d, const glm::vec3& u) {
+  return sample_vertex(x, d, d.sample(u));
 }
 
 // How a phase-aware estimator follows Φ (inscatter_estimator).
@@ -191,20 +225,26 @@ class inscatter_estimator
   }
   // The same two at a located leaf (ω_o unit where a table is given); the table is refilled
   // only if it holds another shape or ω_o.
+  // Under the vertex policy, a leaf whose choice is not `cache` samples the lobe alone.
   template <typename Phase>
   distribution_type<Phase> distribution_at(const leaf_view<Spectrum>& l, const Phase& phase,
                                            const glm::vec3& wo) const {
-    return distribution_type<Phase>(
-        l, phase, wo, eps_, harmonic_ ? vertex_form::harmonic : vertex_form::cache, nullptr);
+    return follow_policy(l, distribution_type<Phase>(
+                                l, phase, wo, eps_,
+                                harmonic_ ? vertex_form::harmonic : vertex_form::cache, nullptr));
   }
   template <typename Phase>
   distribution_type<Phase> distribution_at(const leaf_view<Spectrum>& l, const Phase& phase,
                                            const glm::vec3& wo, lobe_table& table) const {
     if (uses_harmonics(l, phase))
-      return distribution_type<Phase>(l, phase, wo, eps_, vertex_form::harmonic, nullptr);
+      return follow_policy(
+          l, distribution_type<Phase>(l, phase, wo, eps_, vertex_form::harmonic, nullptr));
     if (!table.fits(l.shape(), wo)) table.fill(centres_, l.shape(), phase, wo);
-    return distribution_type<Phase>(l, phase, wo, eps_, &table);
+    return follow_policy(l, distribution_type<Phase>(l, phase, wo, eps_, &table));
   }
+  // True where vertices follow their leaves' learned choices (vertex_policy.hpp): a strategy
+  // with a cache whose policy is enabled.
+  bool follows_policy() const { return Strategy::uses_cache && cache_.policy().enabled; }
   // True where the harmonic form applies: phase-aware harmonic, a zonal lobe, a leaf with
   // harmonics.
   template <typename Phase>
@@ -241,10 +281,28 @@ class inscatter_estimator
     const Spectrum zero = spectrum_traits<Spectrum>::zero();
     return {x, w, ps.direction, ps.pdf, phase.eval(w, ps.direction), zero, zero, std::nullopt};
   }
-  // The same from a distribution of the vertex at x (several draws share one lookup).
+  // The same from a distribution of the vertex at x (several draws share one lookup). Under
+  // the vertex policy: G and g times the leaf's β, and in a `plain` leaf all but a share
+  // `explore` of the vertices (u.x, which lobe sampling leaves free) read nothing more and
+  // are not recorded; the estimate is f/p_lobe either way.
   template <typename Phase>
   sample begin(const glm::vec3& x, const distribution_type<Phase>& d, const glm::vec3& u) const {
-    return sample_vertex(x, d, u);
+    if (!follows_policy()) return sample_vertex(x, d, u);
+    const vertex_choice& c = d.leaf().choice();
+    const auto r = d.sample(u);
+    if (c.use == vertex_use::plain && !(u.x < cache_.policy().explore)) {
+      const Spectrum zero = spectrum_traits<Spectrum>::zero();
+      return {x,    d.wo(), r.direction,  r.pdf,        d.factor(r.direction),
+              zero, zero,   std::nullopt, std::nullopt, vertex_use::plain};
+    }
+    sample s = sample_vertex(x, d, r);
+    s.policy = vertex_policy_state<Spectrum>{s.G, s.g, d.strategy_pdf(r), r.lobe_pdf};
+    s.use = c.use;
+    if (c.beta != 1.0f) {
+      s.G = scale(s.G, c.beta);
+      s.g = scale(s.g, c.beta);
+    }
+    return s;
   }
 
   // G + (f - g)/p with f = L·Φ for the traced L (finish = record + value).
@@ -259,6 +317,12 @@ class inscatter_estimator
   }
 
  private:
+  template <typename Distribution>
+  Distribution follow_policy(const leaf_view<Spectrum>& l, Distribution d) const {
+    if (follows_policy() && !l.choice().samples_cache()) d.sample_lobe();
+    return d;
+  }
+
   cache_query<Spectrum> cache_;
   float eps_;
   bool harmonic_;              // phase-aware, harmonic method

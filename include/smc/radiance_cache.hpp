@@ -218,6 +218,10 @@ class radiance_cache {
       if (!tree_.payload(n).template record<Order>(r.direction, r.radiance)) return reject();
     }
     if (r.residual2) tree_.payload(n).record_residual(*r.residual2);
+    if (r.policy) {
+      tree_.payload(n).record_policy(*r.policy, config_.policy);
+      tree_.payload(n).update_choice(config_.policy);
+    }
     accepted(n, cell, Spectrum(tree_.payload(n).coefficient(cell) - before));
     return true;
   }
@@ -284,12 +288,13 @@ class radiance_cache {
   // count_records). Then finish_stage() rebuilds the snapshot.
   enum class apply_result { applied, rejected, stale };
   apply_result apply_to_leaf(index n, std::uint32_t cell, const Spectrum& L, const Spectrum& g,
-                             float r2) {
+                             float r2, const policy_sample& policy) {
     if (!(n < tree_.node_count()) || !tree_.is_leaf(n)) return apply_result::stale;
     leaf_cache& c = tree_.payload(n);
     if (!(cell < c.cells())) return apply_result::stale;
     if (!c.record_in_cell(cell, L, g, true)) return apply_result::rejected;
     c.record_residual(r2);
+    if (policy.valid()) c.record_policy(policy, config_.policy);
     return apply_result::applied;
   }
   // A hint that apply_to_leaf(n, cell, ...) follows (the merge prefetches a few records ahead).
@@ -301,12 +306,15 @@ class radiance_cache {
     rejected_ += rejected;
     stale_ += stale;
   }
+  // (and chooses the leaf's vertex policy for the next stage)
   void flush_leaf(index n) {
-    if (n < tree_.node_count() && tree_.is_leaf(n)) tree_.payload(n).flush_pdf();
+    if (!(n < tree_.node_count() && tree_.is_leaf(n))) return;
+    tree_.payload(n).flush_pdf();
+    tree_.payload(n).update_choice(config_.policy);
   }
   void refine_if_due(index n) {
     if (!(n < tree_.node_count() && tree_.is_leaf(n))) return;
-    tree_.payload(n).flush_pdf();
+    flush_leaf(n);
     maybe_refine(n);
   }
   // The stage boundary's last step: the snapshot is rebuilt from the leaves (O(nodes)).

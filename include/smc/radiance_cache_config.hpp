@@ -3,6 +3,7 @@
 
 #include "smc/bspline_grid.hpp"
 #include "smc/octree.hpp"
+#include "smc/vertex_policy.hpp"
 
 #include <cmath>
 #include <cstddef>
@@ -13,17 +14,30 @@
 
 namespace smc {
 
+// The defaults are the fastest configuration measured at equal time (T = 128, spatial depth 4,
+// directional resolution capped at 16 × 8: docs/results.md, "Equal time"); paper() is the
+// paper's (T = 256, depth 8, the coupled 5D split at every depth).
 struct radiance_cache_config {
   aabb bounds{glm::vec3(-1.0f), glm::vec3(1.0f)};
   // Refinement criterion T on a leaf's mean record counter (§4.4). The paper used 256 and
   // 512; lower adapts faster but risks refining under-populated caches (still unbiased).
-  double threshold = 256.0;
+  double threshold = 128.0;
   // Octree depth bound; a leaf at depth d holds 2·4^min(d, max_directional_depth) cells.
-  std::uint32_t max_depth = 8;
+  std::uint32_t max_depth = 4;
   // Beyond the paper: the depth after which a split is spatial only (the copies keep their
-  // directional resolution and counters are divided by 8 = 2^3 instead of 32 = 2^5). The
-  // default keeps the paper's coupled 5D split at every depth (method.md, "Refinement").
-  std::uint32_t max_directional_depth = 12;
+  // directional resolution and counters are divided by 8 = 2^3 instead of 32 = 2^5); 12 keeps
+  // the paper's coupled 5D split at every depth (method.md, "Refinement").
+  std::uint32_t max_directional_depth = 3;
+
+  // The paper's resolution (§4.4, Table 1) within the given bounds.
+  static radiance_cache_config paper(const aabb& b = {glm::vec3(-1.0f), glm::vec3(1.0f)}) {
+    radiance_cache_config c;
+    c.bounds = b;
+    c.threshold = 256.0;
+    c.max_depth = 8;
+    c.max_directional_depth = 12;
+    return c;
+  }
 
   // The directional resolution of a leaf at octree depth d.
   grid_shape shape_at(std::uint32_t d) const {
@@ -39,6 +53,10 @@ struct radiance_cache_config {
   // cell integrals (≤ 512 KB per shape) more, all in the memory budget. Derived state: not
   // saved with the cache (radiance_cache::set_harmonics turns them on after loading).
   bool harmonics = false;
+  // Beyond the paper: how each leaf's in-scatter vertices use it, learned per leaf
+  // (vertex_policy.hpp; docs/method.md, "The vertex policy"). Not saved with the cache: a loaded
+  // cache's leaves start from the strategy's own choice and learn again.
+  vertex_policy_config policy{};
 
   // Throws std::invalid_argument with a message naming the bad field.
   void validate() const {
@@ -51,6 +69,11 @@ struct radiance_cache_config {
     if (max_directional_depth > 12)
       err << "max_directional_depth must be <= 12 (got " << max_directional_depth << "); ";
     if (memory_budget == 0) err << "memory_budget must be > 0; ";
+    try {
+      policy.validate();
+    } catch (const std::invalid_argument& e) {
+      err << e.what() << "; ";
+    }
     const std::string msg = err.str();
     if (!msg.empty()) throw std::invalid_argument("smc::radiance_cache_config: " + msg);
   }

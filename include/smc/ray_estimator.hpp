@@ -298,7 +298,8 @@ class ray_estimator {
     }
     const Spectrum residual = c.scatter.value(L) - c.g_prime;
     if constexpr (Strategy::uses_cache)
-      rec.template record<Strategy::control_variate>(detail::record_of(c.scatter, L, residual));
+      if (c.scatter.hint)
+        rec.template record<Strategy::control_variate>(detail::record_of(c.scatter, L, residual));
     return scale(residual, c.continuation_weight);
   }
 

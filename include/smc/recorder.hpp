@@ -11,7 +11,8 @@
 // and counted), then refines and rebuilds the query snapshot, so the result does not depend
 // on the number of threads.
 //
-// A staged record is 48 bytes for RGB float (key, index, leaf, cell, squared residual, L, g̃).
+// A staged record is 72 bytes for RGB float (key, index, leaf, cell, squared residual, the
+// vertex policy's terms, L, g̃).
 // It names its leaf by octree node: a record kept past a merge in which that leaf split is
 // not applied to the wrong cells but counted as stale (stats().stale_records).
 #pragma once
@@ -59,6 +60,7 @@ struct staged_record {
   std::uint32_t leaf;
   std::uint32_t cell;
   float residual2;
+  policy_sample policy;  // !valid(): none
   Spectrum radiance;
   Spectrum cached_radiance;  // g̃(ω) of the query
 };
@@ -104,7 +106,7 @@ class alignas(64) staged_recorder {
         r.hint ? r.hint : cache_->template hint<Order>(r.position, r.direction);
     if (!h) return reject();  // a position or direction the cache would reject
     buffer_.push_back({key_, next_++, h->leaf, h->cell, r.residual2 ? *r.residual2 : no_residual,
-                       r.radiance, h->cached_radiance});
+                       r.policy ? *r.policy : no_policy, r.radiance, h->cached_radiance});
   }
   // Reserves room for n records (e.g. the previous stage's peak) so a stage allocates nothing.
   void reserve(std::size_t n) { buffer_.reserve(n); }
@@ -130,6 +132,9 @@ class alignas(64) staged_recorder {
   std::vector<staged_record<Spectrum>> buffer_;
   // a record without a residual (NaN: the leaf's residual moment ignores it)
   static constexpr float no_residual = std::numeric_limits<float>::quiet_NaN();
+  // a record without policy terms (not valid(): the leaf's policy ignores it)
+  static constexpr policy_sample no_policy{
+      {{std::numeric_limits<float>::quiet_NaN(), 0.0f, 0.0f}, {0.0f, 0.0f, 0.0f}}};
   const radiance_cache<Spectrum>* cache_ = nullptr;
   std::uint64_t key_ = 0, rejected_ = 0, unkeyed_ = 0, unhinted_ = 0;
   std::uint32_t next_ = 0;
@@ -217,7 +222,7 @@ stage_summary merge_stage(radiance_cache<Spectrum>& cache,
       if (i + ahead < end) cache.prefetch_record(sorted[i + ahead]->leaf, sorted[i + ahead]->cell);
       const auto& r = *sorted[i];
       const apply res =
-          cache.apply_to_leaf(r.leaf, r.cell, r.radiance, r.cached_radiance, r.residual2);
+          cache.apply_to_leaf(r.leaf, r.cell, r.radiance, r.cached_radiance, r.residual2, r.policy);
       c.accepted += res == apply::applied;
       c.rejected += res == apply::rejected;
       c.stale += res == apply::stale;

@@ -195,7 +195,8 @@ radiance_cache<Spectrum> load(std::istream& in, std::size_t memory_limit = std::
   for (int a = 0; a < 3; ++a) cfg.bounds.upper[a] = r.get<float>();
   cfg.threshold = r.get<double>();
   cfg.max_depth = r.get<std::uint32_t>();
-  if (version >= 2) cfg.max_directional_depth = r.get<std::uint32_t>();
+  // version 1 predates the directional cap: its caches split in 5D at every depth
+  cfg.max_directional_depth = version >= 2 ? r.get<std::uint32_t>() : 12u;
   const auto budget = r.get<std::uint64_t>();
   if (budget > std::numeric_limits<std::size_t>::max())
     throw serialize_error("smc::load: memory budget too large");

@@ -61,6 +61,7 @@ struct leaf_header {
   Spectrum mean{}, polar0{}, polar1{};
   float residual_m2 = 0.0f;          // the leaf's learned residual second moment
   std::uint32_t residual_count = 0;  // and how many residuals it has seen
+  vertex_choice choice{};            // how its vertices use it this stage (vertex_policy.hpp)
   // P_lm ≈ ∫ c·Y_lm of the cell-constant radiance (spherical_harmonics.hpp) in the snapshot's
   // store, when the cache keeps them (radiance_cache_config::harmonics) and the shape is
   // tabulated; else nullptr
@@ -104,6 +105,7 @@ struct leaf_header {
     polar1 = c.control_variate().polar_value(1);
     residual_m2 = c.residual_second_moment();
     residual_count = c.residual_count();
+    choice = c.choice();
   }
 };
 
@@ -135,6 +137,8 @@ class leaf_view {
   const Spectrum* harmonics() const { return h_->harmonics; }
   float residual_second_moment() const { return h_->residual_m2; }
   std::uint32_t residual_count() const { return h_->residual_count; }
+  // How its vertices use it this stage (the vertex policy).
+  const vertex_choice& choice() const { return h_->choice; }
 
   // g̃ at (s, t) or at a direction, of the given order (0 for cv_order::none).
   template <cv_order Order>

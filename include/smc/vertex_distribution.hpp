@@ -110,10 +110,11 @@ class vertex_distribution {
 
   // A trace direction and where it falls in the leaf's grid.
   struct sample_result {
-    glm::vec3 direction;  // ω_i, unit
-    glm::vec2 st;         // its (s, t) in the leaf's grid
-    std::uint32_t cell;   // its cell
-    float pdf;            // p(ω_i) > 0
+    glm::vec3 direction;    // ω_i, unit
+    glm::vec2 st;           // its (s, t) in the leaf's grid
+    std::uint32_t cell;     // its cell
+    float pdf;              // p(ω_i) > 0
+    float lobe_pdf = 0.0f;  // p_lobe(ω_i)
   };
 
   // The cache form, or, with a table that fits the leaf's shape, the product form. The lobe and
@@ -170,6 +171,17 @@ class vertex_distribution {
   vertex_form form() const { return form_; }
   // ε of the mixture (1: the lobe alone).
   float defensive() const { return eps_; }
+  // The vertex policy's lobe sampling (vertex_policy.hpp): from now on ω is drawn from the lobe
+  // alone (ε = 1), and strategy_pdf() still gives the strategy's mixture density.
+  vertex_distribution& sample_lobe() {
+    mix_eps_ = eps_;
+    eps_ = 1.0f;
+    return *this;
+  }
+  // The strategy's mixture density at a sample (its pdf unless sample_lobe() was called).
+  float strategy_pdf(const sample_result& s) const {
+    return mix_eps_ < 0.0f ? s.pdf : mixture(s.cell, s.lobe_pdf, mix_eps_);
+  }
   // true: p_cache is the product q_k·Φ_k
   bool product() const { return form_ == vertex_form::product && eps_ < 1.0f; }
   // false once the cache has changed or the table been refilled since construction.
@@ -223,17 +235,18 @@ class vertex_distribution {
         const std::uint32_t k = product_cell(ux);
         const glm::vec2 st = sample_cell_st(k, leaf_.shape(), uv);
         const glm::vec3 w = st_to_direction(st);
-        return {w, st, k, mixture(k, lobe_->pdf(wo_, w))};
+        const float lobe = lobe_->pdf(wo_, w);
+        return {w, st, k, mixture(k, lobe), lobe};
       }
       const auto s = leaf_.sample({ux, u.y, u.z});
-      const float p =
-          eps_ > 0.0f ? (1.0f - eps_) * s.pdf + eps_ * lobe_->pdf(wo_, s.direction) : s.pdf;
-      return {s.direction, s.st, s.cell, p};
+      const float lobe = lobe_->pdf(wo_, s.direction);
+      const float p = eps_ > 0.0f ? (1.0f - eps_) * s.pdf + eps_ * lobe : s.pdf;
+      return {s.direction, s.st, s.cell, p, lobe};
     }
     const phase_sample ps = lobe_->sample(wo_, uv);
     const glm::vec2 st = direction_to_st(ps.direction);
     const std::uint32_t cell = cell_of(st, leaf_.shape());
-    return {ps.direction, st, cell, mixture(cell, ps.pdf)};
+    return {ps.direction, st, cell, mixture(cell, ps.pdf), ps.pdf};
   }
 
   // The density sample() draws ω with.
@@ -277,11 +290,12 @@ class vertex_distribution {
     sh_basis(s.direction, y);
     return scale(Spectrum(sh_evaluate(leaf_.harmonics(), y) + delta_), factor(s.direction));
   }
-  float mixture(std::uint32_t cell, float lobe_pdf) const {
-    if (!(eps_ < 1.0f)) return lobe_pdf;
+  float mixture(std::uint32_t cell, float lobe_pdf) const { return mixture(cell, lobe_pdf, eps_); }
+  float mixture(std::uint32_t cell, float lobe_pdf, float eps) const {
+    if (!(eps < 1.0f)) return lobe_pdf;
     const float cache_pdf =
         form_ == vertex_form::product ? product_cell_pdf(cell) : leaf_.cell_pdf(cell);
-    return (1.0f - eps_) * cache_pdf + eps_ * lobe_pdf;
+    return (1.0f - eps) * cache_pdf + eps * lobe_pdf;
   }
   // q_k·Φ_k (q_k = 1 while the leaf samples uniformly).
   double product_weight(std::uint32_t k) const {
@@ -313,7 +327,8 @@ class vertex_distribution {
   const Lobe* lobe_;
   glm::vec3 wo_;
   vertex_form form_;
-  float eps_;  // 1: the lobe alone
+  float eps_;              // 1: the lobe alone
+  float mix_eps_ = -1.0f;  // the strategy's ε after sample_lobe() (< 0: not called)
   Spectrum G_;
   const lobe_table* table_ = nullptr;
   std::uint64_t table_generation_ = 0;

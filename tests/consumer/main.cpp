@@ -6,7 +6,7 @@
 #include <cstdio>
 
 int main() {
-  smc::radiance_cache_config config;  // bounds [-1, 1]^3, T = 256
+  smc::radiance_cache_config config;  // bounds [-1, 1]^3, T = 128
   config.threshold = 64.0;
   smc::radiance_cache<glm::vec3> cache(config);
   const smc::inscatter_estimator<smc::is1_cv2> estimator(cache);

@@ -59,6 +59,7 @@ glm::vec3 integrator<Strategy>::free_flight(ray r, path_context<Rec>& ctx, int b
       glm::vec3 direct(0.0f);
       const smc::vertex_sample<glm::vec3> s = cached_vertex(x, -r.d, rng, direct);
       note(ctx.st, s);
+      ctx.st.count_use(s, bounce);
       if (roulette && !(rng.next_float() < a)) return sum + beta * (a * (s.G + direct));
       const glm::vec3 L = next({x, s.direction()}, s.pdf, 1.0f);
       inscatter_.record(s, L, ctx.rec);
@@ -70,6 +71,7 @@ glm::vec3 integrator<Strategy>::free_flight(ray r, path_context<Rec>& ctx, int b
     const glm::vec3 direct = lights_.events(
         x, -r.d, phase_, [&](const glm::vec3& w) { return phase_.pdf(-r.d, w); }, rng);
     note(ctx.st, s);
+    ctx.st.count_use(s, bounce);
     sum += beta * (a * direct);
     if (roulette && !(rng.next_float() < a)) return sum;
     beta *= (roulette ? 1.0f : a) * s.weight();

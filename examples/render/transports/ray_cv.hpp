@@ -79,6 +79,7 @@ glm::vec3 integrator<Strategy>::ray_cv(const ray& r, const extent& e, path_conte
           c.position(), -r.d, phase_, [&](const glm::vec3& w) { return phase_.pdf(-r.d, w); }, rng);
     }
     note(ctx.st, c.scatter);
+    ctx.st.count_use(c.scatter, bounce);
     const glm::vec3 L =
         below({c.position(), c.direction()}, ctx, bounce + 1, beta * c.weight(), c.scatter.pdf);
     result += est.finish(c, L, ctx.rec) + direct * c.continuation_weight;

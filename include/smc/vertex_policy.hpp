@@ -1,0 +1,181 @@
+// The vertex policy (beyond the paper; docs/method.md, "The vertex policy"): each leaf learns,
+// from its own in-scatter estimates, how its vertices should use it, and the snapshot freezes
+// that choice for a stage, so every estimate's rule is fixed before its trace (unbiased).
+//
+// A vertex's estimate with control weight β and sampling density p is
+//   Y = β·G + (f - β·g)/p,
+// unbiased for any β and any p > 0 where f ≠ 0. Centred on the leaf's own G (per channel),
+// its second moment under a density p_s is quadratic in β:
+//   E_s[(Y - G)²] = a_s + 2β·b_s + β²·c_s,  with x = f/p_s - G and h = G - g/p_s:
+//   a_s = E_s[x²],  b_s = E_s[x·h],  c_s = E_s[h²],
+// which is the variance plus E[(μ - G)²], the same for every choice (μ the exact value: every
+// choice is unbiased). One leaf estimates all three for both candidate densities (s = 1: the
+// strategy's mixture, s = 0: the lobe alone) from the samples it actually draws, by importance
+// reweighting with p_s/p (bounded by 1/ε for the lobe). The choice minimises that moment times
+// the cost, with β* = -b_s/c_s clamped into [0, 1]:
+//   cache:          the strategy's density, β*;
+//   lobe_sampling:  the lobe's density (is0), β*;
+//   plain:          the lobe's density, β = 0, and only a share `explore` of the vertices reads
+//                   the leaf and records (the rest cost what plain MC costs).
+// A leaf that has seen fewer than min_count estimates keeps the choice it has (a fresh cache's
+// is the strategy's own: cache, β = 1; a split leaf's children inherit their parent's); a
+// switch needs `hysteresis` more efficiency than staying.
+#pragma once
+
+#include "smc/spectrum.hpp"
+
+#include <cmath>
+#include <cstdint>
+#include <limits>
+#include <sstream>
+#include <stdexcept>
+#include <string>
+
+namespace smc {
+
+enum class vertex_use : std::uint8_t { cache, lobe_sampling, plain };
+
+inline const char* vertex_use_name(vertex_use u) {
+  return u == vertex_use::cache ? "cache" : u == vertex_use::plain ? "plain" : "lobe-sampling";
+}
+
+// What one leaf's vertices do in a stage.
+struct vertex_choice {
+  vertex_use use = vertex_use::cache;
+  float beta = 1.0f;  // the control variate's coefficient β ∈ [0, 1]
+  // true: the strategy's mixture density; false: the lobe's
+  bool samples_cache() const { return use == vertex_use::cache; }
+};
+
+struct vertex_policy_config {
+  bool enabled = true;            // false: every vertex is the strategy's (cache, β = 1)
+  std::uint32_t min_count = 128;  // estimates a leaf needs before it chooses
+  // the means are running means over the last ~window estimates (moving averages beyond): the
+  // cache they were drawn from keeps learning, so old estimates describe an older cache
+  std::uint32_t window = 1024;
+  // a switch needs a (1 + hysteresis) times lower moment than staying (docs/results.md, "Safe
+  // by default": 0.1 and 0.5 lost 3-10 % per sample on two scenes of small lights)
+  float hysteresis = 1.0f;
+  float explore = 0.25f;      // the share of a plain leaf's vertices that read it and record
+  bool learn_beta = true;     // false: β stays 1 (the choice is among the uses only)
+  bool lobe_sampling = true;  // the uses it may choose besides `cache`
+  bool plain = true;
+
+  void validate() const {
+    std::ostringstream err;
+    if (!(hysteresis >= 0.0f) || !std::isfinite(hysteresis))
+      err << "hysteresis must be finite and >= 0; ";
+    if (!(explore > 0.0f && explore <= 1.0f)) err << "explore must be in (0, 1]; ";
+    if (window < 1) err << "window must be >= 1; ";
+    const std::string msg = err.str();
+    if (!msg.empty()) throw std::invalid_argument("smc::vertex_policy_config: " + msg);
+  }
+};
+
+// One estimate's terms: for each candidate density s (1: mixture, 0: lobe), the reweighted
+// (a_s, b_s, c_s) of its sample, means over channels. NaN a_0: none (a record without terms).
+struct policy_sample {
+  float term[2][3];
+  bool valid() const { return term[0][0] == term[0][0]; }
+};
+
+// The terms of one vertex estimate. f = Φ·L, G and g unscaled by β, p the density it was
+// drawn with, p_mix and p_lobe the candidates' densities at its direction. A non-finite term
+// returns false (nothing to learn from).
+template <typename Spectrum>
+bool policy_terms(const Spectrum& f, const Spectrum& G, const Spectrum& g, float p, float p_mix,
+                  float p_lobe, policy_sample& out) {
+  using traits = spectrum_traits<Spectrum>;
+  constexpr int n = channels_of<Spectrum>;
+  const double dens[2] = {double(p_lobe), double(p_mix)};  // s = 0, 1
+  bool finite = true;
+  for (int s = 0; s < 2; ++s) {
+    const double ps = dens[s];
+    double a = 0.0, b = 0.0, cc = 0.0;
+    if (ps > 0.0 && p > 0.0f) {
+      const double w = ps / double(p);
+      for (int c = 0; c < n; ++c) {
+        const double Gc = double(traits::get(G, c));
+        const double x = double(traits::get(f, c)) / ps - Gc;
+        const double h = Gc - double(traits::get(g, c)) / ps;
+        a += x * x;
+        b += x * h;
+        cc += h * h;
+      }
+      a *= w / n;
+      b *= w / n;
+      cc *= w / n;
+    }
+    out.term[s][0] = float(a);
+    out.term[s][1] = float(b);
+    out.term[s][2] = float(cc);
+    finite =
+        finite && std::isfinite(float(a)) && std::isfinite(float(b)) && std::isfinite(float(cc));
+  }
+  return finite;
+}
+
+// A leaf's running means of policy_sample (over a learning window) and the choice they give.
+class policy_moments {
+ public:
+  std::uint32_t count() const { return count_; }
+  // Adds one sample (window: the records after which the means become moving averages).
+  void add(const policy_sample& s, std::uint32_t window) {
+    const std::uint32_t n = count_ < window ? count_ : window;
+    const float k = 1.0f / float(n + 1);
+    for (int i = 0; i < 2; ++i)
+      for (int j = 0; j < 3; ++j) m_[i][j] += (s.term[i][j] - m_[i][j]) * k;
+    if (count_ != std::numeric_limits<std::uint32_t>::max()) ++count_;
+  }
+  // Old estimates keep weight 1/d (a split: the children start from their parent's means).
+  void divide_count(std::uint32_t d) { count_ /= d > 0 ? d : 1; }
+
+  // The second moment about G under density s (1: mixture, 0: lobe) at control weight β.
+  double second_moment(int s, double beta) const {
+    return double(m_[s][0]) + 2.0 * beta * double(m_[s][1]) + beta * beta * double(m_[s][2]);
+  }
+  // β* = -b_s/c_s in [0, 1] (1 while c_s is 0).
+  double best_beta(int s) const {
+    const double c = double(m_[s][2]), b = double(m_[s][1]);
+    if (!(c > 0.0)) return 1.0;
+    const double beta = -b / c;
+    return beta > 0.0 ? (beta < 1.0 ? beta : 1.0) : 0.0;
+  }
+  // The second moment about G of a choice (its variance + the common E[(μ - G)²]).
+  double moment(const vertex_choice& c) const {
+    const double m =
+        second_moment(c.samples_cache() ? 1 : 0, c.use == vertex_use::plain ? 0.0 : double(c.beta));
+    return m > 0.0 ? m : 0.0;  // rounding can put it below 0
+  }
+  // The choice for the next stage, given this one's: the least moment, a tie going to the
+  // cheaper use (plain, then lobe sampling); the current use is kept unless the best is
+  // (1 + hysteresis) times lower.
+  vertex_choice choose(const vertex_choice& current, const vertex_policy_config& cfg) const {
+    if (!cfg.enabled) return {};
+    if (count_ < cfg.min_count) return current;
+    const vertex_choice options[3] = {
+        {vertex_use::plain, 0.0f},
+        {vertex_use::lobe_sampling, cfg.learn_beta ? float(best_beta(0)) : 1.0f},
+        {vertex_use::cache, cfg.learn_beta ? float(best_beta(1)) : 1.0f}};
+    const bool allowed[3] = {cfg.plain, cfg.lobe_sampling, true};
+    int best = 2;  // the cache is always allowed
+    double least = std::numeric_limits<double>::infinity();
+    for (int i = 0; i < 3; ++i)  // strictly less: a tie stays with the cheaper
+      if (allowed[i] && moment(options[i]) < least) {
+        best = i;
+        least = moment(options[i]);
+      }
+    if (!std::isfinite(least)) return current;
+    for (int i = 0; i < 3; ++i)
+      if (allowed[i] && options[i].use == current.use &&
+          !(least * (1.0 + double(cfg.hysteresis)) < moment(options[i])))
+        return options[i];
+    return options[best];
+  }
+
+ private:
+  float m_[2][3] = {{0.0f, 0.0f, 0.0f}, {0.0f, 0.0f, 0.0f}};
+  std::uint32_t count_ = 0;
+};
+
+}  // namespace smc
