@@ -125,6 +125,7 @@ int main(int argc, char** argv) {
         render::render_options o = list[i].options;
         o.seed = seed + std::uint64_t(r);
         render::render_session s(scene, o);
+        s.set_time_budget(seconds);
         render::progress_bar bar(list[i].name + " run " + std::to_string(r + 1));
         while (s.seconds() < seconds) {
           s.run_pass();

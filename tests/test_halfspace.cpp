@@ -165,3 +165,21 @@ TEST_CASE("halfspace: the variance is finite at albedo 0.99", "[halfspace]") {
 TEST_CASE("halfspace: the variance is finite at albedo 0.999", "[halfspace]") {
   check_finite_variance(0.999f, 200);
 }
+
+// The pilot (renderer.hpp; docs/method.md, "The pilot"): whichever it keeps, the image after it
+// holds none of its passes and stays unbiased.
+TEST_CASE("halfspace: a render with a pilot is unbiased whichever it keeps", "[halfspace]") {
+  const world scene = halfspace(0.8f, 1.0f);
+  const double exact = chandrasekhar_h(0.8f).exit_radiance(1.0);
+  render_options o = options("is1_cv2", estimator_kind::ray_cv, 17);
+  o.pilot = 0.3;
+  render_session s(scene, o);
+  s.set_time_budget(2.0);
+  while (s.seconds() < 2.0) s.run_pass();
+  INFO("pilot: " << (s.pilot() == render_session::pilot_result::cache ? "cache" : "plain")
+                 << " ratio " << s.pilot_ratio() << ", image passes " << s.spp());
+  CHECK(s.pilot() != render_session::pilot_result::none);
+  CHECK(s.pilot_seconds() >= 0.6);
+  CHECK(s.spp() == int(s.pass_means().size()));
+  check_exact(mean_of_passes(s.pass_means()), exact);
+}

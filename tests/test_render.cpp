@@ -684,3 +684,46 @@ TEST_CASE("the bunny asset loads as its provenance describes", "[render]") {
   CHECK(scene.surfaces->triangle_count() == 3674 + 6);
   CHECK(scene.surfaces->sphere_count() == 1);
 }
+
+// The pilot (docs/method.md, "The pilot"): with a time budget a cached render first measures
+// itself against plain MC; where the cache is far less efficient (the product form at g = 0.9
+// without the vertex policy: ~200 times, docs/results.md) it goes on as plain MC and records
+// nothing more; where it is far more efficient (the test-bed) it keeps the cache. Without a
+// budget, or with pilot = 0, there is none.
+TEST_CASE("the pilot keeps the more efficient of the cache and plain MC", "[render]") {
+  world testbed;
+  auto run = [&](world scene, float g, bool product, double pilot) {
+    scene.anisotropy = g;
+    render_options o = small("is1_cv2", estimator_kind::ray_cv, 3, 16);
+    o.threads = 2;
+    o.pilot = pilot;
+    if (product) {
+      o.integrator.phase_method = smc::phase_method::product;
+      o.cache.policy.enabled = false;
+    }
+    auto s = std::make_unique<render_session>(scene, o);
+    s->set_time_budget(1.5);
+    while (s->seconds() < 1.5) s->run_pass();
+    return s;
+  };
+  const auto bad = run(testbed, 0.9f, true, 0.3);
+  INFO("product g 0.9: ratio " << bad->pilot_ratio());
+  CHECK(bad->pilot() == render_session::pilot_result::plain);
+  CHECK_FALSE(bad->uses_cache());
+  const auto records = bad->cache().stats().records;
+  bad->run_pass();
+  bad->end_stage();
+  CHECK(bad->cache().stats().records == records);  // nothing recorded after the switch
+  const auto good = run(testbed, 0.0f, false, 0.3);
+  INFO("isotropic: ratio " << good->pilot_ratio());
+  CHECK(good->pilot() == render_session::pilot_result::cache);
+  CHECK(good->pilot_ratio() > 1.0);
+  CHECK(good->spp() == int(good->pass_means().size()));
+  const auto none = run(testbed, 0.0f, false, 0.0);
+  CHECK(none->pilot() == render_session::pilot_result::none);
+  render_session plain(testbed, small("mc", estimator_kind::free_flight, 3, 16));
+  plain.set_time_budget(1.0);
+  plain.run_pass();
+  CHECK(plain.pilot() == render_session::pilot_result::none);
+  CHECK(plain.spp() == 1);
+}

@@ -84,6 +84,7 @@ int main(int argc, char** argv) {
           "--output-stderr: per-pixel errors need independent samples (strategy mc)");
     render::render_session session(scene, opt);
     if (!load_cache.empty()) session.load_cache(load_cache);
+    if (time_budget > 0.0) session.set_time_budget(time_budget);
     render::progress_bar bar(std::string(estimator) + " " + strategy, !quiet);
     while (time_budget > 0.0 ? session.seconds() < time_budget : session.spp() < spp) {
       session.run_pass();
@@ -137,6 +138,12 @@ int main(int argc, char** argv) {
         "time %.3f s, %d spp, %.3g paths/s, %.3g vertices/s, %.2f vertices/path, max weight %.1f\n",
         secs, session.spp(), double(st.paths) / secs, double(st.vertices) / secs,
         double(st.vertices) / double(st.paths), double(st.max_weight));
+    if (session.pilot() != render::render_session::pilot_result::none)
+      std::printf("pilot: %.2f s against plain MC, the cache %.3gx as efficient: %s\n",
+                  session.pilot_seconds(), session.pilot_ratio(),
+                  session.pilot() == render::render_session::pilot_result::cache
+                      ? "kept the cache"
+                      : "plain MC (free flight) from then on");
     if (session.uses_cache()) {  // the vertex policy's choices, per bounce
       std::printf("in-scatter vertices (cache / lobe sampling / plain / no cache read):");
       for (int b = 0; b < render::path_stats::bounce_rows; ++b) {

@@ -4,6 +4,8 @@
 //   staged (default): each thread buffers its records; after every stage_spp passes they are
 //     merged in key order (smc::merge_stage). Any thread count gives the same image.
 //   immediate: the paper's exact online updates, one thread.
+// With a time budget, a pilot first measures the cache's efficiency against plain MC and keeps
+// the better; its passes are not in the image (docs/method.md, "The pilot").
 // Shared by smc-render, the Figure 3 study and the integrator tests.
 #pragma once
 
@@ -59,6 +61,10 @@ struct render_options {
   std::uint64_t seed = 1;
   int threads = 1;
   int tile = 8;
+  // A render with a time budget (render_session::set_time_budget) and a cache starts with a
+  // pilot against plain MC (free flight, no cache) and keeps the more efficient (docs/method.md,
+  // "The pilot"); this share of the budget, 0: none.
+  double pilot = 0.03;
 };
 
 // splitmix64: decorrelates (seed, pass) into a generator position.
@@ -114,62 +120,42 @@ class render_session {
     if (!known) throw std::invalid_argument("unknown strategy '" + opt.strategy + "'");
   }
 
-  // One pass: one sample per pixel, sample index spp(), pixels in tiles over the threads.
+  // One pass: one sample per pixel, pixels in tiles over the threads, into the image (or,
+  // during the pilot, into the pilot's tallies).
   void run_pass() {
+    if (piloting_) return pilot_pass();
     const auto start = std::chrono::steady_clock::now();
-    const int tiles_x = (opt_.width + opt_.tile - 1) / opt_.tile;
-    const int tiles = tiles_x * ((opt_.height + opt_.tile - 1) / opt_.tile);
-    std::atomic<int> next{0};
-    const std::uint64_t pass_seed = mix64(opt_.seed * 0x100000001b3ULL + std::uint64_t(spp_));
-    std::vector<path_stats> stats(std::size_t(opt_.threads));
-    std::vector<double> pass_sum(std::size_t(opt_.threads), 0.0);
-    // the efficiency policy's costs, in segments + vertices, from the passes so far
-    pixel_guide guide;
-    if (stats_.paths > 0 && stats_.vertices > 0) {
-      const double work = double(stats_.segments + stats_.vertices);
-      guide.cost = float(work / double(stats_.paths));
-      guide.continuation_cost = float((work - double(stats_.paths)) / double(stats_.vertices));
-    }
-    const bool guided = opt_.integrator.splitting == splitting_kind::efficiency && spp_ >= 8;
-    const std::function<void(int)> work = [&](int thread) {
-      // Per-path counters live on this thread's stack and are written back once: adjacent
-      // per-thread slots updated per path would share a cache line (false sharing).
-      path_stats local;
-      double local_sum = 0.0;
-      for (int t; (t = next.fetch_add(1)) < tiles;) {
-        const int x0 = (t % tiles_x) * opt_.tile, y0 = (t / tiles_x) * opt_.tile;
-        for (int y = y0; y < std::min(y0 + opt_.tile, opt_.height); ++y)
-          for (int x = x0; x < std::min(x0 + opt_.tile, opt_.width); ++x) {
-            const std::size_t pixel = std::size_t(y) * std::size_t(opt_.width) + std::size_t(x);
-            smc::pcg32 rng(pass_seed, pixel);  // per pixel and sample: reproducible
-            const ray r = camera_.generate(x, y, rng.next_float(), rng.next_float());
-            const std::uint64_t key = std::uint64_t(spp_) * sums_.size() + pixel;
-            pixel_guide g = guide;
-            g.variance = guided ? variance_[pixel] : 0.0f;
-            const glm::dvec3 L(trace_(r, rng, local, thread, key, g));
-            sums_[pixel] += L;
-            squares_[pixel] += L * L;
-            // the sample variance of recent samples (an exponential window of 64 passes)
-            const double mean =
-                (sums_[pixel].x + sums_[pixel].y + sums_[pixel].z) / (3.0 * double(spp_ + 1));
-            const double dev = (L.x + L.y + L.z) / 3.0 - mean;
-            const double w = 1.0 / double(std::min(spp_ + 1, 64));
-            variance_[pixel] = float((1.0 - w) * double(variance_[pixel]) + w * dev * dev);
-            local_sum += L.x + L.y + L.z;
-          }
-      }
-      stats[std::size_t(thread)] = local;
-      pass_sum[std::size_t(thread)] = local_sum;
-    };
-    pool_->run(work);
-    for (const auto& s : stats) stats_.merge(s);
-    double total = 0.0;
-    for (double v : pass_sum) total += v;
-    pass_means_.push_back(total / (3.0 * double(sums_.size())));
+    pass_means_.push_back(trace_pass(trace_, next_pass_++, sums_, squares_, &stats_, true));
     ++spp_;
-    if (opt_.learning == learning_mode::staged && spp_ % opt_.stage_spp == 0) end_stage();
+    if (opt_.learning == learning_mode::staged && next_pass_ % opt_.stage_spp == 0) end_stage();
     seconds_ += std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
   }
+
+  // Starts the pilot (render_options::pilot) for a render of this many seconds: a strategy
+  // with a cache only, before the first pass.
+  void set_time_budget(double seconds) {
+    if (!(opt_.pilot > 0.0) || !uses_cache_ || next_pass_ > 0 || !(seconds > 0.0)) return;
+    pilot_seconds_ = opt_.pilot * seconds;
+    piloting_ = true;
+    integrator_settings plain;
+    plain.kind = estimator_kind::free_flight;
+    plain.roulette_depth = opt_.integrator.roulette_depth;
+    plain.max_bounces = opt_.integrator.max_bounces;
+    auto integ = std::make_shared<integrator<smc::is0_cv0>>(scene_, *cache_, plain);
+    rival_trace_ = [integ](const ray& r, smc::pcg32& rng, path_stats& st, int,
+                           std::uint64_t, const pixel_guide& guide) {
+      smc::null_recorder rec;
+      return integ->radiance(r, rng, rec, st, guide);
+    };
+    for (auto* t : {&pilot_cache_, &pilot_plain_}) *t = pilot_tally(sums_.size());
+  }
+  // The pilot's outcome: none run yet (or none asked), the cache kept, or plain MC chosen.
+  enum class pilot_result { none, cache, plain };
+  pilot_result pilot() const { return pilot_result_; }
+  // The efficiency (1 / (variance × seconds) per pass) of the cache over plain MC's in the
+  // pilot.
+  double pilot_ratio() const { return pilot_ratio_; }
+  double pilot_seconds() const { return pilot_spent_; }
 
   // The stage boundary: merge the threads' records into the cache (also call it before
   // saving or inspecting a cache mid-stage).
@@ -240,6 +226,138 @@ class render_session {
   }
 
  private:
+  using trace_fn = std::function<glm::vec3(const ray&, smc::pcg32&, path_stats&, int,
+                                           std::uint64_t, const pixel_guide&)>;
+
+  // One pass of `trace` with pass index `pass` (its random numbers and record keys) into sums
+  // and squares; its path statistics into *into; the per-pixel recent variance (the efficiency
+  // splitting's) with `guide_variance`. Returns the pass's mean over pixels and channels.
+  double trace_pass(const trace_fn& trace, std::uint64_t pass, std::vector<glm::dvec3>& sums,
+                    std::vector<glm::dvec3>& squares, path_stats* into, bool guide_variance) {
+    const int tiles_x = (opt_.width + opt_.tile - 1) / opt_.tile;
+    const int tiles = tiles_x * ((opt_.height + opt_.tile - 1) / opt_.tile);
+    std::atomic<int> next{0};
+    const std::uint64_t pass_seed = mix64(opt_.seed * 0x100000001b3ULL + pass);
+    std::vector<path_stats> stats(std::size_t(opt_.threads));
+    std::vector<double> pass_sum(std::size_t(opt_.threads), 0.0);
+    // the efficiency policy's costs, in segments + vertices, from the passes so far
+    pixel_guide guide;
+    if (stats_.paths > 0 && stats_.vertices > 0) {
+      const double work = double(stats_.segments + stats_.vertices);
+      guide.cost = float(work / double(stats_.paths));
+      guide.continuation_cost = float((work - double(stats_.paths)) / double(stats_.vertices));
+    }
+    const bool guided = guide_variance &&
+                        opt_.integrator.splitting == splitting_kind::efficiency && spp_ >= 8;
+    const double n = double(spp_ + 1);  // the image's samples after this pass
+    const std::function<void(int)> work = [&](int thread) {
+      // Per-path counters live on this thread's stack and are written back once: adjacent
+      // per-thread slots updated per path would share a cache line (false sharing).
+      path_stats local;
+      double local_sum = 0.0;
+      for (int t; (t = next.fetch_add(1)) < tiles;) {
+        const int x0 = (t % tiles_x) * opt_.tile, y0 = (t / tiles_x) * opt_.tile;
+        for (int y = y0; y < std::min(y0 + opt_.tile, opt_.height); ++y)
+          for (int x = x0; x < std::min(x0 + opt_.tile, opt_.width); ++x) {
+            const std::size_t pixel = std::size_t(y) * std::size_t(opt_.width) + std::size_t(x);
+            smc::pcg32 rng(pass_seed, pixel);  // per pixel and sample: reproducible
+            const ray r = camera_.generate(x, y, rng.next_float(), rng.next_float());
+            const std::uint64_t key = pass * sums.size() + pixel;
+            pixel_guide g = guide;
+            g.variance = guided ? variance_[pixel] : 0.0f;
+            const glm::dvec3 L(trace(r, rng, local, thread, key, g));
+            sums[pixel] += L;
+            squares[pixel] += L * L;
+            if (guide_variance) {
+              // the sample variance of recent samples (an exponential window of 64 passes)
+              const double mean = (sums[pixel].x + sums[pixel].y + sums[pixel].z) / (3.0 * n);
+              const double dev = (L.x + L.y + L.z) / 3.0 - mean;
+              const double w = 1.0 / std::min(n, 64.0);
+              variance_[pixel] = float((1.0 - w) * double(variance_[pixel]) + w * dev * dev);
+            }
+            local_sum += L.x + L.y + L.z;
+          }
+      }
+      stats[std::size_t(thread)] = local;
+      pass_sum[std::size_t(thread)] = local_sum;
+    };
+    pool_->run(work);
+    if (into)
+      for (const auto& st : stats) into->merge(st);
+    double total = 0.0;
+    for (double v : pass_sum) total += v;
+    return total / (3.0 * double(sums.size()));
+  }
+
+  // A pilot candidate's passes: per-pixel sums over the passes it is judged on, their count and
+  // time.
+  struct pilot_tally {
+    std::vector<glm::dvec3> sums, squares;
+    int passes = 0;
+    double seconds = 0.0;
+    pilot_tally() = default;
+    explicit pilot_tally(std::size_t pixels)
+        : sums(pixels, glm::dvec3(0.0)), squares(pixels, glm::dvec3(0.0)) {}
+    // 1 / (mean per-pixel variance of one pass × seconds per pass); 0 without two passes
+    double efficiency() const {
+      if (passes < 2 || !(seconds > 0.0)) return 0.0;
+      const double n = double(passes);
+      double var = 0.0;
+      for (std::size_t i = 0; i < sums.size(); ++i) {
+        const glm::dvec3 m = sums[i] / n;
+        const glm::dvec3 v = (squares[i] / n - m * m) * (n / (n - 1.0));
+        var += (v.x + v.y + v.z) / 3.0;
+      }
+      var /= double(sums.size());
+      return var > 0.0 ? 1.0 / (var * seconds / n) : std::numeric_limits<double>::infinity();
+    }
+  };
+
+  // One pilot step: a pass of the cache (learning; judged once the pilot is half over), then
+  // plain MC passes until they have had a third of the cache's time. At the pilot's end the
+  // more efficient goes on, and the image starts empty: no pilot pass is in it, so the choice
+  // cannot bias it.
+  void pilot_pass() {
+    const auto start = std::chrono::steady_clock::now();
+    const bool judged = pilot_spent_ >= 0.5 * pilot_seconds_;
+    std::vector<glm::dvec3> scratch_sums(sums_.size(), glm::dvec3(0.0)), scratch_sq = scratch_sums;
+    pilot_tally& c = pilot_cache_;
+    trace_pass(trace_, next_pass_++, judged ? c.sums : scratch_sums,
+               judged ? c.squares : scratch_sq, &stats_, false);
+    if (opt_.learning == learning_mode::staged && next_pass_ % opt_.stage_spp == 0) end_stage();
+    const double cache_time =
+        std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+    if (judged) {
+      ++c.passes;
+      c.seconds += cache_time;
+    }
+    pilot_tally& p = pilot_plain_;
+    path_stats ignored;
+    while (p.seconds < c.seconds / 3.0 || (judged && p.passes < 2)) {
+      const auto t0 = std::chrono::steady_clock::now();
+      trace_pass(rival_trace_, rival_pass_++ | (std::uint64_t(1) << 62), p.sums, p.squares,
+                 &ignored, false);
+      ++p.passes;
+      p.seconds += std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+    }
+    pilot_spent_ += std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+    seconds_ = pilot_spent_;
+    if (pilot_spent_ < pilot_seconds_ || c.passes < 2) return;
+    const double ec = c.efficiency(), ep = p.efficiency();
+    pilot_ratio_ = ep > 0.0 ? ec / ep : std::numeric_limits<double>::infinity();
+    piloting_ = false;
+    if (ep > ec) {  // plain MC from now on: no more records
+      pilot_result_ = pilot_result::plain;
+      trace_ = rival_trace_;
+      uses_cache_ = false;
+      for (auto& b : staged_) b.clear();
+    } else {
+      pilot_result_ = pilot_result::cache;
+    }
+    pilot_cache_ = pilot_plain_ = pilot_tally();
+    stats_ = path_stats();  // the image's passes' alone from here
+  }
+
   const world& scene_;
   render_options opt_;
   camera camera_;
@@ -249,6 +367,7 @@ class render_session {
   std::function<glm::vec3(const ray&, smc::pcg32&, path_stats&, int, std::uint64_t,
                           const pixel_guide&)>
       trace_;
+  trace_fn rival_trace_;  // the pilot's plain MC
   std::vector<glm::dvec3> sums_, squares_;
   std::vector<float> variance_;  // per pixel: the recent variance of one sample's channel mean
   std::unique_ptr<thread_pool> pool_;
@@ -256,8 +375,14 @@ class render_session {
   path_stats stats_;
   integrator_settings resolved_;
   bool uses_cache_ = false;
-  int spp_ = 0;
-  double seconds_ = 0.0;
+  int spp_ = 0;                    // passes in the image
+  std::uint64_t next_pass_ = 0;    // passes traced (the image's and the pilot's cache passes)
+  std::uint64_t rival_pass_ = 0;   // the pilot's plain MC passes
+  double seconds_ = 0.0;           // all passes' time, the pilot's included
+  bool piloting_ = false;
+  double pilot_seconds_ = 0.0, pilot_spent_ = 0.0, pilot_ratio_ = 0.0;
+  pilot_tally pilot_cache_, pilot_plain_;
+  pilot_result pilot_result_ = pilot_result::none;
 };
 
 // Mean squared difference over pixels and channels.

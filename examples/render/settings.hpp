@@ -128,6 +128,11 @@ inline const std::vector<setting>& settings_table() {
           "sample the phase function or are plain MC, and its control variate's weight beta "
           "(off: the strategy everywhere)",
           "off"),
+      number<double>(
+          "pilot", [](S& s) -> double& { return s.options.pilot; }, 0.0, 0.5,
+          "with --time and a cache: the share of the time a pilot against plain MC takes before "
+          "the more efficient goes on (0: no pilot)",
+          "0"),
       [] {  // the vertex policy's uses besides the cache
         setting e;
         e.name = "policy-uses";
