@@ -65,10 +65,44 @@ void put_f32(std::string& s, std::size_t at, float f) {
   std::memcpy(&v, &f, 4);
   put_u32(s, at, v);
 }
-// Offsets in the format (serialize.hpp, version 2): header 8 + 12, config 24 + 8 + 4 + 4 + 8,
-// counters 40, counts 24 → nodes start at 132; a node is 16 bytes; a leaf's header 17.
-constexpr std::size_t kNodes = 8 + 12 + 24 + 8 + 4 + 4 + 8 + 40 + 24;
-constexpr std::size_t kLeafHeader = 4 + 4 + 1 + 4 + 4;
+// Offsets in the format (serialize.hpp, version 3): header 8 + 12, config 24 + 8 + 4 + 4 + 8
+// and the policy's 18, counters 40, counts 24 → nodes start at 150; a node is 16 bytes; a
+// leaf's header 50 (17, then the policy's 33).
+constexpr std::size_t kPolicyConfig = 8 + 12 + 24 + 8 + 4 + 4 + 8;
+constexpr std::size_t kPolicyConfigBytes = 1 + 1 + 4 + 4 + 4 + 4;
+constexpr std::size_t kNodes = kPolicyConfig + kPolicyConfigBytes + 40 + 24;
+constexpr std::size_t kLeafHeaderV2 = 4 + 4 + 1 + 4 + 4;
+constexpr std::size_t kLeafPolicyBytes = 1 + 4 + 4 + 24;
+constexpr std::size_t kLeafHeader = kLeafHeaderV2 + kLeafPolicyBytes;
+
+// A version 3 file rewritten as an older version stored it: `keep_dir_depth` (version 2) or not
+// (1) the max directional depth, the residual moments with it; no vertex policy.
+std::string older_version(const std::string& v3, std::size_t nodes, std::size_t leaves,
+                          bool keep_dir_depth) {
+  auto get_u32 = [&](std::size_t at) {
+    std::uint32_t v = 0;
+    for (int i = 0; i < 4; ++i)
+      v |= std::uint32_t(static_cast<unsigned char>(v3[at + std::size_t(i)])) << (8 * i);
+    return v;
+  };
+  const std::size_t dir_depth = 8 + 12 + 24 + 8 + 4;
+  std::string out = v3.substr(0, dir_depth);
+  if (keep_dir_depth) out += v3.substr(dir_depth, 4);
+  out += v3.substr(dir_depth + 4, kPolicyConfig - dir_depth - 4);  // the budget
+  const std::size_t after = kPolicyConfig + kPolicyConfigBytes;
+  out += v3.substr(after, kNodes + 16 * nodes - after);
+  std::size_t at = kNodes + 16 * nodes;
+  for (std::size_t leaf = 0; leaf < leaves; ++leaf) {
+    const std::uint64_t cells = std::uint64_t(get_u32(at)) * get_u32(at + 4);
+    out += v3.substr(at, keep_dir_depth ? kLeafHeaderV2 : 9);      // W, H, uniform (m2, count)
+    out += v3.substr(at + kLeafHeader, std::size_t(cells) * 20);  // cells: c (3), q, C
+    at += kLeafHeader + std::size_t(cells) * 20;
+  }
+  REQUIRE(at + 8 == v3.size());
+  out += std::string(8, '\0');
+  put_u32(out, 8, keep_dir_depth ? 2 : 1);
+  return with_checksum(out);
+}
 }  // namespace
 
 TEST_CASE("save then load gives identical stats and queries", "[serialize]") {
@@ -199,8 +233,13 @@ TEST_CASE("hostile files with a valid checksum are rejected", "[serialize]") {
   put_f32(s, cell0 + 12, -1.0f);  // q
   expect(s, "q < 0");
   s = file;
-  put_u32(s, kNodes + 16 * nodes, 4);  // the first leaf's width: resolution ≠ depth
-  expect(s, "shape");
+  {  // the first leaf's width and height swapped: as many cells, resolution ≠ depth
+    const auto& shape = cache.tree().payloads()[0].shape();
+    REQUIRE(shape.width != shape.height);
+    put_u32(s, kNodes + 16 * nodes, shape.height);
+    put_u32(s, kNodes + 16 * nodes + 4, shape.width);
+  }
+  expect(s, "resolution does not match");
   s = file;
   put_f32(s, kNodes + 16 * nodes + 9, -1.0f);  // the first leaf's residual moment
   expect(s, "residual moment");
@@ -222,37 +261,67 @@ TEST_CASE("the memory limit bounds what load reads", "[serialize]") {
   CHECK_NOTHROW(load_string(file, file.size()));
 }
 
-TEST_CASE("a version 1 file (no directional depth, no residual moments) still loads",
+TEST_CASE("version 1 and 2 files (no vertex policy, no directional depth) still load",
           "[serialize]") {
-  // Rewrite a version 2 file as version 1 would have stored it: no max directional depth in
-  // the configuration, no residual moment in the leaves' headers.
   const auto cache = learned<glm::vec3>(3000);
-  const std::string v2 = saved(cache);
-  auto get_u32 = [&](std::size_t at) {
-    std::uint32_t v = 0;
-    for (int i = 0; i < 4; ++i)
-      v |= std::uint32_t(static_cast<unsigned char>(v2[at + std::size_t(i)])) << (8 * i);
-    return v;
-  };
-  const std::size_t dir_depth = 8 + 12 + 24 + 8 + 4;
-  const std::size_t nodes = cache.tree().nodes().size();
-  std::string v1 =
-      v2.substr(0, dir_depth) + v2.substr(dir_depth + 4, kNodes + 16 * nodes - dir_depth - 4);
-  std::size_t at = kNodes + 16 * nodes;
-  for (std::size_t leaf = 0; leaf < cache.tree().payloads().size(); ++leaf) {
-    const std::uint64_t cells = std::uint64_t(get_u32(at)) * get_u32(at + 4);
-    v1 += v2.substr(at, 9);                                      // W, H, uniform
-    v1 += v2.substr(at + kLeafHeader, std::size_t(cells) * 20);  // cells: c (3), q, C
-    at += kLeafHeader + std::size_t(cells) * 20;
-  }
-  REQUIRE(at + 8 == v2.size());
-  v1 += std::string(8, '\0');
-  put_u32(v1, 8, 1);
-  const auto loaded = load_string(with_checksum(v1));
-  CHECK(loaded.stats().nodes == cache.stats().nodes);
-  CHECK(loaded.stats().records == cache.stats().records);
-  CHECK(loaded.config().max_directional_depth == 12u);  // version 1: the coupled split
+  const std::string v3 = saved(cache);
+  const std::size_t nodes = cache.tree().nodes().size(), leaves = cache.tree().payloads().size();
   const glm::vec3 x(0.1f, 0.2f, 0.3f), w = glm::normalize(glm::vec3(1, 2, 3));
-  CHECK(loaded.leaf(loaded.leaf_at(x)).pdf(w) == cache.leaf(cache.leaf_at(x)).pdf(w));
-  CHECK(loaded.leaf(loaded.leaf_at(x)).residual_count() == 0);
+  for (const bool v2 : {false, true}) {
+    const auto loaded = load_string(older_version(v3, nodes, leaves, v2));
+    INFO("version " << (v2 ? 2 : 1));
+    CHECK(loaded.stats().nodes == cache.stats().nodes);
+    CHECK(loaded.stats().records == cache.stats().records);
+    CHECK(loaded.leaf(loaded.leaf_at(x)).pdf(w) == cache.leaf(cache.leaf_at(x)).pdf(w));
+    // no policy stored: the defaults, fresh leaves
+    CHECK(loaded.config().policy.enabled);
+    CHECK(loaded.leaf(loaded.leaf_at(x)).policy().count() == 0);
+    CHECK(loaded.leaf(loaded.leaf_at(x)).choice().use == vertex_use::cache);
+    if (v2) {
+      CHECK(loaded.config().max_directional_depth == cache.config().max_directional_depth);
+      CHECK(loaded.leaf(loaded.leaf_at(x)).residual_count() ==
+            cache.leaf(cache.leaf_at(x)).residual_count());
+    } else {
+      CHECK(loaded.config().max_directional_depth == 12u);  // version 1: the coupled split
+      CHECK(loaded.leaf(loaded.leaf_at(x)).residual_count() == 0);
+    }
+  }
+}
+
+TEST_CASE("the vertex policy's settings, moments and choices round-trip", "[serialize]") {
+  auto cache = learned<glm::vec3>(3000);
+  const glm::vec3 x(0.1f, 0.2f, 0.3f);
+  // a leaf with a policy state of its own
+  cache_record<glm::vec3> r{x, glm::vec3(0, 0, 1), glm::vec3(1.0f)};
+  r.policy = policy_sample{{{2.0f, 0.5f, 1.0f}, {5.0f, 0.5f, 1.0f}}};
+  for (int i = 0; i < 200; ++i) REQUIRE(cache.record<cv_order::none>(r));
+  REQUIRE(cache.leaf(cache.leaf_at(x)).choice().use == vertex_use::plain);
+  const std::string file = saved(cache);
+  const auto loaded = load_string(file);
+  const auto& a = cache.leaf(cache.leaf_at(x));
+  const auto& b = loaded.leaf(loaded.leaf_at(x));
+  CHECK(b.choice().use == a.choice().use);
+  CHECK(b.choice().beta == a.choice().beta);
+  CHECK(b.policy().count() == a.policy().count());
+  for (int s = 0; s < 2; ++s)
+    for (int j = 0; j < 3; ++j) CHECK(b.policy().mean(s, j) == a.policy().mean(s, j));
+  CHECK(loaded.config().policy.hysteresis == cache.config().policy.hysteresis);
+  CHECK(loaded.config().policy.window == cache.config().policy.window);
+  // corrupt policy values with a valid checksum are refused with a message
+  const std::size_t leaf0 = kNodes + 16 * cache.tree().nodes().size();
+  std::string s = file;
+  s[leaf0 + kLeafHeaderV2] = char(7);  // the first leaf's use
+  CHECK_THROWS_WITH(load_string(with_checksum(s)), Catch::Contains("vertex-policy"));
+  s = file;
+  put_f32(s, leaf0 + kLeafHeaderV2 + 1, std::numeric_limits<float>::quiet_NaN());  // its β
+  CHECK_THROWS_WITH(load_string(with_checksum(s)), Catch::Contains("vertex-policy"));
+  s = file;
+  put_f32(s, leaf0 + kLeafHeaderV2 + 9, -1.0f);  // its first moment a_0 < 0
+  CHECK_THROWS_WITH(load_string(with_checksum(s)), Catch::Contains("vertex-policy"));
+  s = file;
+  s[kPolicyConfig + 1] = char(9);  // the flags
+  CHECK_THROWS_WITH(load_string(with_checksum(s)), Catch::Contains("vertex-policy"));
+  s = file;
+  put_f32(s, kPolicyConfig + 14, 0.0f);  // explore = 0
+  CHECK_THROWS_WITH(load_string(with_checksum(s)), Catch::Contains("explore"));
 }

@@ -248,6 +248,10 @@ class directional_cache {
   void update_choice(const vertex_policy_config& cfg) { choice_ = policy_.choose(choice_, cfg); }
   const policy_moments& policy() const { return policy_; }
   const vertex_choice& choice() const { return choice_; }
+  void set_policy(const policy_moments& m, const vertex_choice& c) {
+    policy_ = m;
+    choice_ = c;
+  }
   void set_residual_moment(float m2, std::uint32_t count) {
     residual_m2_ = m2 >= 0.0f && std::isfinite(m2) ? m2 : 0.0f;
     residual_count_ = count;

@@ -54,8 +54,8 @@ struct radiance_cache_config {
   // saved with the cache (radiance_cache::set_harmonics turns them on after loading).
   bool harmonics = false;
   // Beyond the paper: how each leaf's in-scatter vertices use it, learned per leaf
-  // (vertex_policy.hpp; docs/method.md, "The vertex policy"). Not saved with the cache: a loaded
-  // cache's leaves start from the strategy's own choice and learn again.
+  // (vertex_policy.hpp; docs/method.md, "The vertex policy"); saved with the cache, with each
+  // leaf's moments and choice.
   vertex_policy_config policy{};
 
   // Throws std::invalid_argument with a message naming the bad field.

@@ -2,16 +2,20 @@
 // trusts nothing (warm starts, reuse across frames, inspection).
 //
 // Layout (all integers and floats little-endian, IEEE-754):
-//   magic "SMCCACHE" | u32 version (2) | u32 channels | u32 scalar bytes (4 or 8)
+//   magic "SMCCACHE" | u32 version (3) | u32 channels | u32 scalar bytes (4 or 8)
 //   config: f32 × 6 bounds, f64 threshold, u32 max depth, u32 max directional depth,
-//           u64 memory budget
+//           u64 memory budget,
+//           policy: u8 enabled, u8 flags (1 learn β, 2 lobe sampling, 4 plain), u32 min count,
+//           u32 window, f32 hysteresis, f32 explore
 //   counters: u64 records, splits, refused depth, refused budget, rejected
 //   u64 nodes | u64 leaves | u64 cells
 //   nodes × {u32 first child, u32 payload, u32 parent, u32 depth}
 //   leaves × {u32 W, u32 H, u8 uniform, f32 residual moment, u32 its count,
+//             u8 vertex use, f32 β, u32 policy count, f32 × 6 policy moments,
 //             cells × {scalar c[channels], scalar q, u32 C}}
 //   u64 FNV-1a checksum of every byte before it
-// Version 1 files (no directional depth, no residual moments) still load.
+// Version 2 files (no vertex policy: the defaults, fresh leaves) and version 1 files (no
+// directional depth: 12, the coupled split; no residual moments) still load.
 // load() reads at most `memory_limit` bytes, checks every count against the bytes that remain
 // before allocating, then the checksum, the tree structure (octree::from_parts), the values
 // and the leaf resolutions (radiance_cache's validating constructor). Any violation throws
@@ -41,7 +45,7 @@ struct serialize_error : std::runtime_error {
 namespace detail {
 
 inline constexpr char cache_magic[8] = {'S', 'M', 'C', 'C', 'A', 'C', 'H', 'E'};
-inline constexpr std::uint32_t cache_version = 2;
+inline constexpr std::uint32_t cache_version = 3;
 
 inline std::uint64_t fnv1a(const unsigned char* p, std::size_t n) {
   std::uint64_t h = 0xcbf29ce484222325ULL;
@@ -120,6 +124,13 @@ void save(const radiance_cache<Spectrum>& cache, std::ostream& out) {
   w.put(std::uint32_t(cfg.max_depth));
   w.put(std::uint32_t(cfg.max_directional_depth));
   w.put(std::uint64_t(cfg.memory_budget));
+  const vertex_policy_config& pc = cfg.policy;
+  w.put(std::uint8_t(pc.enabled ? 1 : 0));
+  w.put(std::uint8_t((pc.learn_beta ? 1 : 0) | (pc.lobe_sampling ? 2 : 0) | (pc.plain ? 4 : 0)));
+  w.put(std::uint32_t(pc.min_count));
+  w.put(std::uint32_t(pc.window));
+  w.put(float(pc.hysteresis));
+  w.put(float(pc.explore));
   const auto c = cache.state_counters();
   for (std::uint64_t v : {c.records, c.splits, c.refused_depth, c.refused_budget, c.rejected})
     w.put(v);
@@ -142,6 +153,11 @@ void save(const radiance_cache<Spectrum>& cache, std::ostream& out) {
     w.put(std::uint8_t(l.forced_uniform_pdf() ? 1 : 0));
     w.put(float(l.residual_second_moment()));
     w.put(std::uint32_t(l.residual_count()));
+    w.put(std::uint8_t(l.choice().use));
+    w.put(float(l.choice().beta));
+    w.put(std::uint32_t(l.policy().count()));
+    for (int s = 0; s < 2; ++s)
+      for (int j = 0; j < 3; ++j) w.put(float(l.policy().mean(s, j)));
     for (std::uint32_t k = 0; k < l.cells(); ++k) {
       for (int ch = 0; ch < traits::channels; ++ch)
         w.put(scalar(traits::get(l.coefficient(k), ch)));
@@ -183,7 +199,7 @@ radiance_cache<Spectrum> load(std::istream& in, std::size_t memory_limit = std::
   }
   for (int i = 0; i < 8; ++i) r.get<std::uint8_t>();
   const auto version = r.get<std::uint32_t>();
-  if (version != 1 && version != detail::cache_version)
+  if (version < 1 || version > detail::cache_version)
     throw serialize_error("smc::load: unsupported format version " + std::to_string(version));
   const auto channels = r.get<std::uint32_t>(), scalar_bytes = r.get<std::uint32_t>();
   if (channels != std::uint32_t(traits::channels) || scalar_bytes != sizeof(scalar))
@@ -201,6 +217,19 @@ radiance_cache<Spectrum> load(std::istream& in, std::size_t memory_limit = std::
   if (budget > std::numeric_limits<std::size_t>::max())
     throw serialize_error("smc::load: memory budget too large");
   cfg.memory_budget = std::size_t(budget);
+  if (version >= 3) {
+    const auto enabled = r.get<std::uint8_t>(), flags = r.get<std::uint8_t>();
+    if (enabled > 1 || flags > 7)
+      throw serialize_error("smc::load: stored configuration: invalid vertex-policy flags");
+    cfg.policy.enabled = enabled == 1;
+    cfg.policy.learn_beta = (flags & 1) != 0;
+    cfg.policy.lobe_sampling = (flags & 2) != 0;
+    cfg.policy.plain = (flags & 4) != 0;
+    cfg.policy.min_count = r.get<std::uint32_t>();
+    cfg.policy.window = r.get<std::uint32_t>();
+    cfg.policy.hysteresis = r.get<float>();
+    cfg.policy.explore = r.get<float>();
+  }
   try {
     cfg.validate();
   } catch (const std::invalid_argument& e) {
@@ -216,7 +245,7 @@ radiance_cache<Spectrum> load(std::istream& in, std::size_t memory_limit = std::
              cells = r.get<std::uint64_t>();
   // sizes against the bytes that remain, before any allocation
   const std::uint64_t cell_bytes = std::uint64_t(traits::channels + 1) * sizeof(scalar) + 4;
-  const std::uint64_t leaf_bytes = version >= 2 ? 17 : 9;  // the per-leaf header
+  const std::uint64_t leaf_bytes = version >= 3 ? 50 : (version >= 2 ? 17 : 9);  // leaf header
   if (node_count == 0 || node_count > r.remaining() / 16 ||
       leaf_count > r.remaining() / leaf_bytes || leaf_count > node_count ||
       cells > r.remaining() / cell_bytes)
@@ -242,6 +271,21 @@ radiance_cache<Spectrum> load(std::istream& in, std::size_t memory_limit = std::
       if (!(m2 >= 0.0f) || !std::isfinite(m2))
         throw serialize_error("smc::load: a leaf's residual moment is negative or not finite");
     }
+    vertex_choice choice{};
+    policy_moments policy;
+    if (version >= 3) {
+      const auto use = r.get<std::uint8_t>();
+      choice.beta = r.get<float>();
+      const auto count = r.get<std::uint32_t>();
+      float m[2][3];
+      for (auto& row : m)
+        for (float& v : row) v = r.get<float>();
+      if (use > std::uint8_t(vertex_use::plain) || !(choice.beta >= 0.0f && choice.beta <= 1.0f))
+        throw serialize_error("smc::load: a leaf's vertex-policy choice is invalid");
+      choice.use = vertex_use(use);
+      if (!policy.assign(m, count))
+        throw serialize_error("smc::load: a leaf's vertex-policy moments are invalid");
+    }
     const std::uint64_t n = std::uint64_t(shape.width) * shape.height;
     if (shape.width == 0 || shape.height == 0 || n > cells - cells_read || uniform > 1)
       throw serialize_error("smc::load: a leaf's shape is invalid or exceeds the cell count");
@@ -258,6 +302,7 @@ radiance_cache<Spectrum> load(std::istream& in, std::size_t memory_limit = std::
     try {
       leaves.push_back(leaf_t::from_cells(shape, c, q, counts, uniform == 1));
       leaves.back().set_residual_moment(m2, m2_count);
+      leaves.back().set_policy(policy, choice);
     } catch (const std::invalid_argument& e) {
       throw serialize_error(std::string("smc::load: leaf ") + std::to_string(i) + ": " + e.what());
     }

@@ -127,6 +127,20 @@ class policy_moments {
       for (int j = 0; j < 3; ++j) m_[i][j] += (s.term[i][j] - m_[i][j]) * k;
     if (count_ != std::numeric_limits<std::uint32_t>::max()) ++count_;
   }
+  // The running mean of term j (0: a, 1: b, 2: c) of density s.
+  float mean(int s, int j) const { return m_[s][j]; }
+  // Stored means (a saved cache): false, and unchanged, unless they are finite with a, c ≥ 0.
+  bool assign(const float m[2][3], std::uint32_t count) {
+    for (int s = 0; s < 2; ++s) {
+      if (!(m[s][0] >= 0.0f) || !(m[s][2] >= 0.0f)) return false;
+      for (int j = 0; j < 3; ++j)
+        if (!std::isfinite(m[s][j])) return false;
+    }
+    for (int s = 0; s < 2; ++s)
+      for (int j = 0; j < 3; ++j) m_[s][j] = m[s][j];
+    count_ = count;
+    return true;
+  }
   // Old estimates keep weight 1/d (a split: the children start from their parent's means).
   void divide_count(std::uint32_t d) { count_ /= d > 0 ? d : 1; }
 
