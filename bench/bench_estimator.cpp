@@ -30,11 +30,13 @@ glm::vec3 region_point(pcg32& rng, float size) {
   return glm::vec3(-1.0f) + size * glm::vec3(rng.next_float(), rng.next_float(), rng.next_float());
 }
 
-// A cache refined down to depth d around the (-1, -1, -1) corner.
-radiance_cache<glm::vec3> trained_cache(std::uint32_t depth) {
+// A cache refined down to depth d around the (-1, -1, -1) corner; the vertex policy off (the
+// strategy's own vertex) unless asked for.
+radiance_cache<glm::vec3> trained_cache(std::uint32_t depth, bool policy = false) {
   radiance_cache_config c = radiance_cache_config::paper();  // no directional cap
   c.threshold = 4.0;
   c.max_depth = depth;
+  c.policy.enabled = policy;
   radiance_cache<glm::vec3> cache(c);
   const inscatter_estimator<is1_cv2> est(cache);
   immediate_recorder<> rec(cache);
@@ -83,7 +85,7 @@ void BM_inscatter_vertex(benchmark::State& state) {
 template <typename Strategy>
 void BM_inscatter_vertex_staged(benchmark::State& state) {
   const auto depth = std::uint32_t(state.range(0));
-  auto cache = trained_cache(depth);
+  auto cache = trained_cache(depth, state.range(2) != 0);
   const inscatter_estimator<Strategy> est(cache, float(state.range(1)) / 100.0f);
   std::vector<staged_recorder<glm::vec3>> rec(1);
   rec[0].reserve(4096);
@@ -223,8 +225,13 @@ BENCHMARK_TEMPLATE(BM_inscatter_vertex, is0_cv0)->Args({4, 0})->Args({6, 0});
 BENCHMARK_TEMPLATE(BM_inscatter_vertex, is1_cv2)->Args({4, 0})->Args({5, 0})->Args({6, 0});
 BENCHMARK_TEMPLATE(BM_inscatter_vertex, is1_cv2)->Args({4, 10})->Args({6, 10});
 BENCHMARK_TEMPLATE(BM_inscatter_vertex, is0_cv2)->Args({4, 0});
-BENCHMARK_TEMPLATE(BM_inscatter_vertex_staged, is1_cv2)->Args({4, 10})->Args({6, 10});
-BENCHMARK_TEMPLATE(BM_inscatter_vertex_staged, is0_cv0)->Args({4, 0});
+// the third argument: the vertex policy on (docs/results.md, "Safe by default")
+BENCHMARK_TEMPLATE(BM_inscatter_vertex_staged, is1_cv2)
+    ->Args({4, 10, 0})
+    ->Args({6, 10, 0})
+    ->Args({4, 10, 1})
+    ->Args({6, 10, 1});
+BENCHMARK_TEMPLATE(BM_inscatter_vertex_staged, is0_cv0)->Args({4, 0, 0});
 BENCHMARK_TEMPLATE(BM_phase_aware_vertex_staged, 0)->Arg(4)->Arg(5);
 BENCHMARK_TEMPLATE(BM_phase_aware_vertex_staged, 1)->Arg(4)->Arg(5);
 BENCHMARK_TEMPLATE(BM_phase_aware_vertex_staged, 2)->Arg(4)->Arg(5);

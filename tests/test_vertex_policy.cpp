@@ -325,3 +325,60 @@ TEST_CASE("a plain leaf reads nothing at most vertices, and its explorers record
   INFO("exploring share " << share);
   CHECK(std::abs(share - 0.25) <= 6.0 * std::sqrt(0.25 * 0.75 / n));
 }
+
+// A renderer that combines the cache's sample with a light sample by MIS reads g and G from the
+// distribution (docs/embedding.md): under the policy they carry the leaf's β, so the
+// combination stays unbiased at β < 1 and in a plain leaf (β = 0).
+TEST_CASE("MIS with the distribution's g and G is unbiased under the policy", "[policy]") {
+  const isotropic_phase iso;
+  const glm::vec3 x(0.3f, 0.1f, -0.2f), wo(0.0f, 0.0f, 1.0f);
+  const field_kind f = field_kind::lobe;
+  const glm::dvec3 exact = smc_test::exact_integral(f, iso, wo);
+  // terms that make the leaf choose β = 0.5 at the mixture, or plain
+  const policy_sample half{{{20.0f, -0.1f, 1.0f}, {2.0f, -0.5f, 1.0f}}};
+  const policy_sample harmful{{{2.0f, 0.5f, 1.0f}, {5.0f, 0.5f, 1.0f}}};
+  for (const policy_sample* t : {&half, &harmful}) {
+    radiance_cache_config cfg = policy_config();
+    cfg.policy.min_count = 1;
+    radiance_cache<glm::vec3> cache(cfg);
+    pcg32 rng(51, t == &half ? 1 : 2);
+    for (int i = 0; i < 20000; ++i) {  // learn the field, then set the leaf's choice
+      const glm::vec3 w = st_to_direction({rng.next_float(), rng.next_float()});
+      cache.record<is1_cv2::control_variate>(x, w, smc_test::field(f, w));
+    }
+    cache_record<glm::vec3> r{x, wo, glm::vec3(1.0f)};
+    r.policy = *t;
+    REQUIRE(cache.record<is1_cv2::control_variate>(r));
+    const vertex_choice c = cache.view(x).choice();
+    INFO(vertex_use_name(c.use) << " beta " << c.beta);
+    if (t == &half) {
+      REQUIRE(c.use == vertex_use::cache);
+      REQUIRE(c.beta == Approx(0.5f));
+    } else {
+      REQUIRE(c.use == vertex_use::plain);
+    }
+    const inscatter_estimator<is1_cv2> est(cache, 0.2f);
+    // a "light" sampler: the cosine lobe about +z
+    const cosine_lobe light{glm::vec3(0.0f, 0.0f, 1.0f)};
+    const int n = 200000;
+    smc_test::batch_stat stat(n);
+    for (int i = 0; i < n; ++i) {
+      const auto d = est.distribution(x, wo, iso);
+      REQUIRE(d.control_weight() == (c.use == vertex_use::plain ? 0.0f : c.beta));
+      const auto s = est.begin(x, d, next3(rng));
+      const glm::vec3 Lc = smc_test::field(f, s.direction());
+      const phase_sample ls = light.sample(wo, {rng.next_float(), rng.next_float()});
+      const glm::vec3 wl = ls.direction;
+      const float pl_l = ls.pdf, pl_c = light.pdf(wo, s.direction()), pc_l = d.pdf(wl);
+      const glm::vec3 rc = (Lc * s.factor - s.g) / s.pdf;
+      const glm::vec3 rl = pl_l > 0.0f ? (smc_test::field(f, wl) * d.factor(wl) - d.control(wl)) /
+                                             pl_l
+                                       : glm::vec3(0.0f);
+      const glm::vec3 Li =
+          d.integral() + rc * (s.pdf / (s.pdf + pl_c)) + rl * (pl_l / (pc_l + pl_l));
+      stat.add(glm::dot(glm::dvec3(Li) - exact, glm::dvec3(1.0 / 3.0)));
+    }
+    INFO("bias " << stat.mean() << " se " << stat.standard_error());
+    CHECK(std::abs(stat.mean()) <= kBatchZ * stat.standard_error());
+  }
+}

@@ -139,11 +139,15 @@ int main(int argc, char** argv) {
         secs, session.spp(), double(st.paths) / secs, double(st.vertices) / secs,
         double(st.vertices) / double(st.paths), double(st.max_weight));
     if (session.pilot() != render::render_session::pilot_result::none)
-      std::printf("pilot: %.2f s against plain MC, the cache %.3gx as efficient: %s\n",
-                  session.pilot_seconds(), session.pilot_ratio(),
-                  session.pilot() == render::render_session::pilot_result::cache
-                      ? "kept the cache"
-                      : "plain MC (free flight) from then on");
+      std::printf(
+          "pilot: %.2f s against plain MC and the estimator without the cache, the cache %.3gx "
+          "as efficient as the better: %s\n",
+          session.pilot_seconds(), session.pilot_ratio(),
+          session.pilot() == render::render_session::pilot_result::cache
+              ? "kept the cache"
+              : (session.pilot() == render::render_session::pilot_result::plain
+                     ? "plain MC (free flight) from then on"
+                     : "the estimator without the cache from then on"));
     if (session.uses_cache()) {  // the vertex policy's choices, per bounce
       std::printf("in-scatter vertices (cache / lobe sampling / plain / no cache read):");
       for (int b = 0; b < render::path_stats::bounce_rows; ++b) {

@@ -4,8 +4,9 @@
 //   staged (default): each thread buffers its records; after every stage_spp passes they are
 //     merged in key order (smc::merge_stage). Any thread count gives the same image.
 //   immediate: the paper's exact online updates, one thread.
-// With a time budget, a pilot first measures the cache's efficiency against plain MC and keeps
-// the better; its passes are not in the image (docs/method.md, "The pilot").
+// With a time budget, a pilot first measures the cache's efficiency against plain MC and the
+// same estimator without the cache and keeps the best; its passes are not in the image
+// (docs/method.md, "The pilot").
 // Shared by smc-render, the Figure 3 study and the integrator tests.
 #pragma once
 
@@ -62,8 +63,8 @@ struct render_options {
   int threads = 1;
   int tile = 8;
   // A render with a time budget (render_session::set_time_budget) and a cache starts with a
-  // pilot against plain MC (free flight, no cache) and keeps the more efficient (docs/method.md,
-  // "The pilot"); this share of the budget, 0: none.
+  // pilot against plain MC (free flight) and the same estimator without the cache, and keeps
+  // the most efficient (docs/method.md, "The pilot"); this share of the budget, 0: none.
   double pilot = 0.03;
 };
 
@@ -137,23 +138,29 @@ class render_session {
     if (!(opt_.pilot > 0.0) || !uses_cache_ || next_pass_ > 0 || !(seconds > 0.0)) return;
     pilot_seconds_ = opt_.pilot * seconds;
     piloting_ = true;
+    auto add = [&](const integrator_settings& set, pilot_result kind) {
+      auto integ = std::make_shared<integrator<smc::is0_cv0>>(scene_, *cache_, set);
+      rivals_.push_back({[integ](const ray& r, smc::pcg32& rng, path_stats& st, int,
+                                 std::uint64_t, const pixel_guide& guide) {
+                           smc::null_recorder rec;
+                           return integ->radiance(r, rng, rec, st, guide);
+                         },
+                         pilot_tally(sums_.size()), kind});
+    };
     integrator_settings plain;
     plain.kind = estimator_kind::free_flight;
     plain.roulette_depth = opt_.integrator.roulette_depth;
     plain.max_bounces = opt_.integrator.max_bounces;
-    auto integ = std::make_shared<integrator<smc::is0_cv0>>(scene_, *cache_, plain);
-    rival_trace_ = [integ](const ray& r, smc::pcg32& rng, path_stats& st, int,
-                           std::uint64_t, const pixel_guide& guide) {
-      smc::null_recorder rec;
-      return integ->radiance(r, rng, rec, st, guide);
-    };
-    for (auto* t : {&pilot_cache_, &pilot_plain_}) *t = pilot_tally(sums_.size());
+    add(plain, pilot_result::plain);
+    if (resolved_.kind != estimator_kind::free_flight) add(resolved_, pilot_result::uncached);
+    pilot_cache_ = pilot_tally(sums_.size());
   }
-  // The pilot's outcome: none run yet (or none asked), the cache kept, or plain MC chosen.
-  enum class pilot_result { none, cache, plain };
+  // The pilot's outcome: none run yet (or none asked), the cache kept, plain MC (free flight)
+  // or the render's estimator without the cache chosen.
+  enum class pilot_result { none, cache, plain, uncached };
   pilot_result pilot() const { return pilot_result_; }
-  // The efficiency (1 / (variance × seconds) per pass) of the cache over plain MC's in the
-  // pilot.
+  // The efficiency (1 / (variance × seconds) per pass) of the cache over the best rival's in
+  // the pilot.
   double pilot_ratio() const { return pilot_ratio_; }
   double pilot_seconds() const { return pilot_spent_; }
 
@@ -314,16 +321,15 @@ class render_session {
   };
 
   // One pilot step: a pass of the cache (learning; judged once the pilot is half over), then
-  // plain MC passes until they have had a third of the cache's time. At the pilot's end the
-  // more efficient goes on, and the image starts empty: no pilot pass is in it, so the choice
-  // cannot bias it.
+  // passes of each rival until each has had a third of the cache's time. At the pilot's end
+  // the most efficient goes on, and the image starts empty: no pilot pass is in it, so the
+  // choice cannot bias it.
   void pilot_pass() {
     const auto start = std::chrono::steady_clock::now();
     const bool judged = pilot_spent_ >= 0.5 * pilot_seconds_;
-    std::vector<glm::dvec3> scratch_sums(sums_.size(), glm::dvec3(0.0)), scratch_sq = scratch_sums;
-    pilot_tally& c = pilot_cache_;
-    trace_pass(trace_, next_pass_++, judged ? c.sums : scratch_sums,
-               judged ? c.squares : scratch_sq, &stats_, false);
+    if (scratch_.sums.empty()) scratch_ = pilot_tally(sums_.size());
+    pilot_tally& c = judged ? pilot_cache_ : scratch_;
+    trace_pass(trace_, next_pass_++, c.sums, c.squares, &stats_, false);
     if (opt_.learning == learning_mode::staged && next_pass_ % opt_.stage_spp == 0) end_stage();
     const double cache_time =
         std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
@@ -331,32 +337,52 @@ class render_session {
       ++c.passes;
       c.seconds += cache_time;
     }
-    pilot_tally& p = pilot_plain_;
     path_stats ignored;
-    while (p.seconds < c.seconds / 3.0 || (judged && p.passes < 2)) {
-      const auto t0 = std::chrono::steady_clock::now();
-      trace_pass(rival_trace_, rival_pass_++ | (std::uint64_t(1) << 62), p.sums, p.squares,
-                 &ignored, false);
-      ++p.passes;
-      p.seconds += std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+    for (std::size_t k = 0; k < rivals_.size(); ++k) {
+      pilot_tally& p = rivals_[k].tally;
+      while (p.seconds < pilot_cache_.seconds / 3.0 || (judged && p.passes < 2)) {
+        const auto t0 = std::chrono::steady_clock::now();
+        // each rival's own random numbers (bits 61-62), apart from the cache's passes
+        trace_pass(rivals_[k].trace, rival_pass_++ | (std::uint64_t(k + 1) << 61), p.sums,
+                   p.squares, &ignored, false);
+        ++p.passes;
+        p.seconds += std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+      }
     }
     pilot_spent_ += std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
     seconds_ = pilot_spent_;
-    if (pilot_spent_ < pilot_seconds_ || c.passes < 2) return;
-    const double ec = c.efficiency(), ep = p.efficiency();
-    pilot_ratio_ = ep > 0.0 ? ec / ep : std::numeric_limits<double>::infinity();
+    if (pilot_spent_ < pilot_seconds_ || pilot_cache_.passes < 2) return;
+    const double ec = pilot_cache_.efficiency();
+    double best = 0.0;
+    const rival* winner = nullptr;
+    for (const rival& r : rivals_) {
+      const double e = r.tally.efficiency();
+      if (e > best) {
+        best = e;
+        if (e > ec) winner = &r;
+      }
+    }
+    pilot_ratio_ = best > 0.0 ? ec / best : std::numeric_limits<double>::infinity();
     piloting_ = false;
-    if (ep > ec) {  // plain MC from now on: no more records
-      pilot_result_ = pilot_result::plain;
-      trace_ = rival_trace_;
+    if (winner) {  // no more records
+      pilot_result_ = winner->kind;
+      trace_ = winner->trace;
       uses_cache_ = false;
       for (auto& b : staged_) b.clear();
     } else {
       pilot_result_ = pilot_result::cache;
     }
-    pilot_cache_ = pilot_plain_ = pilot_tally();
+    rivals_.clear();
+    pilot_cache_ = scratch_ = pilot_tally();
     stats_ = path_stats();  // the image's passes' alone from here
   }
+
+  // A pilot rival: a render without the cache.
+  struct rival {
+    trace_fn trace;
+    pilot_tally tally;
+    pilot_result kind;
+  };
 
   const world& scene_;
   render_options opt_;
@@ -367,7 +393,7 @@ class render_session {
   std::function<glm::vec3(const ray&, smc::pcg32&, path_stats&, int, std::uint64_t,
                           const pixel_guide&)>
       trace_;
-  trace_fn rival_trace_;  // the pilot's plain MC
+  std::vector<rival> rivals_;  // the pilot's
   std::vector<glm::dvec3> sums_, squares_;
   std::vector<float> variance_;  // per pixel: the recent variance of one sample's channel mean
   std::unique_ptr<thread_pool> pool_;
@@ -377,11 +403,11 @@ class render_session {
   bool uses_cache_ = false;
   int spp_ = 0;                    // passes in the image
   std::uint64_t next_pass_ = 0;    // passes traced (the image's and the pilot's cache passes)
-  std::uint64_t rival_pass_ = 0;   // the pilot's plain MC passes
+  std::uint64_t rival_pass_ = 0;   // the pilot's rivals' passes
   double seconds_ = 0.0;           // all passes' time, the pilot's included
   bool piloting_ = false;
   double pilot_seconds_ = 0.0, pilot_spent_ = 0.0, pilot_ratio_ = 0.0;
-  pilot_tally pilot_cache_, pilot_plain_;
+  pilot_tally pilot_cache_, scratch_;
   pilot_result pilot_result_ = pilot_result::none;
 };
 

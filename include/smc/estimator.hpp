@@ -225,7 +225,8 @@ class inscatter_estimator
   }
   // The same two at a located leaf (ω_o unit where a table is given); the table is refilled
   // only if it holds another shape or ω_o.
-  // Under the vertex policy, a leaf whose choice is not `cache` samples the lobe alone.
+  // Under the vertex policy, the leaf's choice: its control weight β, and the lobe alone for a
+  // choice other than `cache`.
   template <typename Phase>
   distribution_type<Phase> distribution_at(const leaf_view<Spectrum>& l, const Phase& phase,
                                            const glm::vec3& wo) const {
@@ -282,27 +283,32 @@ class inscatter_estimator
     return {x, w, ps.direction, ps.pdf, phase.eval(w, ps.direction), zero, zero, std::nullopt};
   }
   // The same from a distribution of the vertex at x (several draws share one lookup). Under
-  // the vertex policy: G and g times the leaf's β, and in a `plain` leaf all but a share
-  // `explore` of the vertices (u.x, which lobe sampling leaves free) read nothing more and
-  // are not recorded; the estimate is f/p_lobe either way.
+  // the vertex policy (the distribution already weighted by its leaf's β: distribution_at), in
+  // a `plain` leaf all but a share `explore` of the vertices (u.x, which lobe sampling leaves
+  // free) read nothing more and are not recorded; the estimate is f/p_lobe either way.
   template <typename Phase>
   sample begin(const glm::vec3& x, const distribution_type<Phase>& d, const glm::vec3& u) const {
     if (!follows_policy()) return sample_vertex(x, d, u);
     const vertex_choice& c = d.leaf().choice();
     const auto r = d.sample(u);
-    if (c.use == vertex_use::plain && !(u.x < cache_.policy().explore)) {
-      const Spectrum zero = spectrum_traits<Spectrum>::zero();
-      return {x,    d.wo(), r.direction,  r.pdf,        d.factor(r.direction),
-              zero, zero,   std::nullopt, std::nullopt, vertex_use::plain};
-    }
-    sample s = sample_vertex(x, d, r);
-    s.policy = vertex_policy_state<Spectrum>{s.G, s.g, d.strategy_pdf(r), r.lobe_pdf};
-    s.use = c.use;
-    if (c.beta != 1.0f) {
-      s.G = scale(s.G, c.beta);
-      s.g = scale(s.g, c.beta);
-    }
-    return s;
+    const Spectrum zero = spectrum_traits<Spectrum>::zero();
+    if (c.use == vertex_use::plain && !(u.x < cache_.policy().explore))
+      return {x,    d.wo(),       r.direction, r.pdf, d.factor(r.direction),
+              zero, zero,         std::nullopt, std::nullopt, vertex_use::plain};
+    const leaf_view<Spectrum>& l = d.leaf();
+    const Spectrum cached = d.cached_radiance_at(r.st);
+    const Spectrum g = d.unweighted_control(r, cached);
+    const float beta = d.control_weight();
+    return {x,
+            d.wo(),
+            r.direction,
+            r.pdf,
+            d.factor(r.direction),
+            scale(d.unweighted_integral(), beta),
+            scale(g, beta),
+            record_hint<Spectrum>{l.node(), l.shape(), r.cell, cached},
+            vertex_policy_state<Spectrum>{d.unweighted_integral(), g, d.strategy_pdf(r), r.lobe_pdf},
+            c.use};
   }
 
   // G + (f - g)/p with f = L·Φ for the traced L (finish = record + value).
@@ -319,7 +325,10 @@ class inscatter_estimator
  private:
   template <typename Distribution>
   Distribution follow_policy(const leaf_view<Spectrum>& l, Distribution d) const {
-    if (follows_policy() && !l.choice().samples_cache()) d.sample_lobe();
+    if (!follows_policy()) return d;
+    const vertex_choice& c = l.choice();
+    if (!c.samples_cache()) d.sample_lobe();
+    d.weight_control(c.use == vertex_use::plain ? 0.0f : c.beta);
     return d;
   }
 

@@ -192,14 +192,28 @@ class vertex_distribution {
   // Φ(ω_o, ω).
   float factor(const glm::vec3& w) const { return lobe_->eval(wo_, w); }
 
-  // G = ∫ g.
-  const Spectrum& integral() const { return G_; }
+  // G = ∫ g (g and G times the control weight β).
+  Spectrum integral() const { return beta_ == 1.0f ? G_ : scale(G_, beta_); }
   // g at a sample of this distribution, and at any direction.
   Spectrum control(const sample_result& s) const {
     return form_ == vertex_form::cache ? control(s, cached_radiance_at(s.st)) : control(s, {});
   }
   // The same given g̃ at the sample (cached_radiance_at(s.st)), which the cache form reads.
   Spectrum control(const sample_result& s, const Spectrum& cached) const {
+    const Spectrum g = unweighted_control(s, cached);
+    return beta_ == 1.0f ? g : scale(g, beta_);
+  }
+  // The vertex policy's control weight β ∈ [0, 1] (vertex_policy.hpp): g and G become β·g and
+  // β·G (still exact: ∫ β·g = β·G); 1 is the form's own control variate.
+  vertex_distribution& weight_control(float beta) {
+    assert(beta >= 0.0f && beta <= 1.0f);
+    beta_ = beta;
+    return *this;
+  }
+  float control_weight() const { return beta_; }
+  // G and g before β (what the policy learns from).
+  const Spectrum& unweighted_integral() const { return G_; }
+  Spectrum unweighted_control(const sample_result& s, const Spectrum& cached) const {
     assert(current());
     assert(s.cell < leaf_.shape().cells());
     if constexpr (order == cv_order::none) {
@@ -329,6 +343,7 @@ class vertex_distribution {
   vertex_form form_;
   float eps_;              // 1: the lobe alone
   float mix_eps_ = -1.0f;  // the strategy's ε after sample_lobe() (< 0: not called)
+  float beta_ = 1.0f;      // the control weight (weight_control)
   Spectrum G_;
   const lobe_table* table_ = nullptr;
   std::uint64_t table_generation_ = 0;
