@@ -127,7 +127,7 @@ int main(int argc, char** argv) {
         render::render_session s(scene, o);
         s.set_time_budget(seconds);
         render::progress_bar bar(list[i].name + " run " + std::to_string(r + 1));
-        while (s.seconds() < seconds) {
+        while (s.seconds() < seconds || s.spp() == 0) {
           s.run_pass();
           bar.update(std::min(1.0, s.seconds() / seconds), "spp " + std::to_string(s.spp()));
         }

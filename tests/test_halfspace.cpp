@@ -176,7 +176,7 @@ TEST_CASE("halfspace: a render with a pilot is unbiased whichever it keeps", "[h
   render_session s(scene, o);
   s.set_time_budget(2.0);
   while (s.seconds() < 2.0) s.run_pass();
-  INFO("pilot: " << (s.pilot() == render_session::pilot_result::cache ? "cache" : "plain")
+  INFO("pilot: " << (s.pilot() == render_session::pilot_result::cache ? "cache" : "a rival")
                  << " ratio " << s.pilot_ratio() << ", image passes " << s.spp());
   CHECK(s.pilot() != render_session::pilot_result::none);
   CHECK(s.pilot_seconds() >= 0.6);

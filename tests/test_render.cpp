@@ -686,15 +686,16 @@ TEST_CASE("the bunny asset loads as its provenance describes", "[render]") {
 }
 
 // The pilot (docs/method.md, "The pilot"): with a time budget a cached render first measures
-// itself against plain MC; where the cache is far less efficient (the product form at g = 0.9
-// without the vertex policy: ~200 times, docs/results.md) it goes on as plain MC and records
-// nothing more; where it is far more efficient (the test-bed) it keeps the cache. Without a
+// itself against plain MC and its estimator without the cache; where the cache is far less
+// efficient (the product form at g = 0.9 without the vertex policy: ~200 times, docs/results.md)
+// it goes on without it and records nothing more; where it is far more efficient (the test-bed) it keeps the cache. Without a
 // budget, or with pilot = 0, there is none.
 TEST_CASE("the pilot keeps the more efficient of the cache and plain MC", "[render]") {
   world testbed;
   auto run = [&](world scene, float g, bool product, double pilot) {
     scene.anisotropy = g;
-    render_options o = small("is1_cv2", estimator_kind::ray_cv, 3, 16);
+    scene.albedo = 0.5f;  // where the cache gains most early (docs/results.md, "Equal time")
+    render_options o = small("is1_cv2", estimator_kind::ray_cv, 3, 32);
     o.threads = 2;
     o.pilot = pilot;
     if (product) {
@@ -702,13 +703,14 @@ TEST_CASE("the pilot keeps the more efficient of the cache and plain MC", "[rend
       o.cache.policy.enabled = false;
     }
     auto s = std::make_unique<render_session>(scene, o);
-    s->set_time_budget(1.5);
-    while (s->seconds() < 1.5) s->run_pass();
+    s->set_time_budget(2.0);
+    while (s->seconds() < 2.0 || s->spp() == 0) s->run_pass();
     return s;
   };
   const auto bad = run(testbed, 0.9f, true, 0.3);
   INFO("product g 0.9: ratio " << bad->pilot_ratio());
-  CHECK(bad->pilot() == render_session::pilot_result::plain);
+  CHECK((bad->pilot() == render_session::pilot_result::plain ||
+         bad->pilot() == render_session::pilot_result::uncached));
   CHECK_FALSE(bad->uses_cache());
   const auto records = bad->cache().stats().records;
   bad->run_pass();
@@ -716,6 +718,8 @@ TEST_CASE("the pilot keeps the more efficient of the cache and plain MC", "[rend
   CHECK(bad->cache().stats().records == records);  // nothing recorded after the switch
   const auto good = run(testbed, 0.0f, false, 0.3);
   INFO("isotropic: ratio " << good->pilot_ratio());
+  WARN("pilot ratios: product g 0.9 " << bad->pilot_ratio() << ", isotropic "
+                                      << good->pilot_ratio());
   CHECK(good->pilot() == render_session::pilot_result::cache);
   CHECK(good->pilot_ratio() > 1.0);
   CHECK(good->spp() == int(good->pass_means().size()));

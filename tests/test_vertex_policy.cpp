@@ -382,3 +382,70 @@ TEST_CASE("MIS with the distribution's g and G is unbiased under the policy", "[
     CHECK(std::abs(stat.mean()) <= kBatchZ * stat.standard_error());
   }
 }
+
+TEST_CASE("bad policy terms are ignored, settings can be replaced, and a distribution the policy "
+          "did not make is the strategy's",
+          "[policy]") {
+  SECTION("non-finite or overflowing terms leave the means as they were") {
+    policy_moments m;
+    const float inf = std::numeric_limits<float>::infinity();
+    const float big = std::numeric_limits<float>::max();
+    m.add(policy_sample{{{1.0f, 0.0f, 1.0f}, {1.0f, 0.0f, 1.0f}}}, 8);
+    m.add(policy_sample{{{inf, 0.0f, 1.0f}, {1.0f, 0.0f, 1.0f}}}, 8);
+    m.add(policy_sample{{{1.0f, -big, 1.0f}, {1.0f, big, 1.0f}}}, 8);
+    m.add(policy_sample{{{1.0f, big, 1.0f}, {1.0f, -big, 1.0f}}}, 8);
+    CHECK(m.count() <= 3);
+    for (int s = 0; s < 2; ++s)
+      for (int j = 0; j < 3; ++j) CHECK(std::isfinite(m.mean(s, j)));
+    // a saturated count with the largest window stays finite
+    policy_moments full;
+    const float ok[2][3] = {{1.0f, 0.0f, 1.0f}, {1.0f, 0.0f, 1.0f}};
+    REQUIRE(full.assign(ok, std::numeric_limits<std::uint32_t>::max()));
+    full.add(policy_sample{{{2.0f, 0.0f, 1.0f}, {2.0f, 0.0f, 1.0f}}}, 1u << 30);
+    CHECK(std::isfinite(full.mean(0, 0)));
+    radiance_cache_config c = policy_config();
+    c.policy.window = (1u << 30) + 1u;
+    CHECK_THROWS_AS(c.validate(), std::invalid_argument);
+  }
+  SECTION("set_policy brings every leaf's choice within the new settings") {
+    radiance_cache<glm::vec3> cache(policy_config());
+    const glm::vec3 x(0.1f, 0.1f, 0.1f), wo(0.0f, 0.0f, 1.0f);
+    cache_record<glm::vec3> r{x, wo, glm::vec3(1.0f)};
+    r.policy = policy_sample{{{2.0f, 0.5f, 1.0f}, {5.0f, 0.5f, 1.0f}}};
+    for (int i = 0; i < 200; ++i) REQUIRE(cache.record<is1_cv2::control_variate>(r));
+    REQUIRE(cache.view(x).choice().use == vertex_use::plain);
+    vertex_policy_config p = cache.config().policy;
+    p.plain = false;
+    cache.set_policy(p);
+    CHECK(cache.view(x).choice().use == vertex_use::cache);
+    p.enabled = false;
+    cache.set_policy(p);
+    CHECK(cache.view(x).choice().beta == 1.0f);
+    p.explore = 2.0f;
+    CHECK_THROWS_AS(cache.set_policy(p), std::invalid_argument);
+  }
+  SECTION("a hand-built distribution of a plain leaf samples and weighs as the strategy") {
+    radiance_cache_config cfg = policy_config();
+    cfg.policy.min_count = 1;
+    radiance_cache<glm::vec3> cache(cfg);
+    const glm::vec3 x(0.1f, 0.1f, 0.1f), wo(0.0f, 0.0f, 1.0f);
+    cache_record<glm::vec3> r{x, wo, glm::vec3(1.0f)};
+    r.policy = policy_sample{{{2.0f, 0.5f, 1.0f}, {5.0f, 0.5f, 1.0f}}};
+    REQUIRE(cache.record<is1_cv2::control_variate>(r));
+    REQUIRE(cache.view(x).choice().use == vertex_use::plain);
+    const isotropic_phase iso;
+    const inscatter_estimator<is1_cv2> est(cache, 0.2f);
+    const vertex_distribution<is1_cv2, glm::vec3, isotropic_phase> own(cache.view(x), iso, wo,
+                                                                       0.2f);
+    CHECK_FALSE(own.use().has_value());
+    CHECK(est.distribution(x, wo, iso).use() == vertex_use::plain);
+    pcg32 rng(61, 1);
+    for (int i = 0; i < 1000; ++i) {
+      const glm::vec3 u = next3(rng);
+      const auto s = est.begin(x, own, u);
+      CHECK(s.reads_cache());
+      CHECK(s.pdf == own.pdf(s.direction()));
+      CHECK_FALSE(s.policy.has_value());
+    }
+  }
+}

@@ -86,7 +86,9 @@ int main(int argc, char** argv) {
     if (!load_cache.empty()) session.load_cache(load_cache);
     if (time_budget > 0.0) session.set_time_budget(time_budget);
     render::progress_bar bar(std::string(estimator) + " " + strategy, !quiet);
-    while (time_budget > 0.0 ? session.seconds() < time_budget : session.spp() < spp) {
+    // (a timed render ends with at least one pass in the image, the pilot's not counted)
+    while (time_budget > 0.0 ? session.seconds() < time_budget || session.spp() == 0
+                             : session.spp() < spp) {
       session.run_pass();
       const double f =
           time_budget > 0.0 ? session.seconds() / time_budget : double(session.spp()) / spp;

@@ -138,21 +138,25 @@ class render_session {
     if (!(opt_.pilot > 0.0) || !uses_cache_ || next_pass_ > 0 || !(seconds > 0.0)) return;
     pilot_seconds_ = opt_.pilot * seconds;
     piloting_ = true;
-    auto add = [&](const integrator_settings& set, pilot_result kind) {
+    auto add = [&](const integrator_settings& set, pilot_result kind, double margin) {
       auto integ = std::make_shared<integrator<smc::is0_cv0>>(scene_, *cache_, set);
       rivals_.push_back({[integ](const ray& r, smc::pcg32& rng, path_stats& st, int,
                                  std::uint64_t, const pixel_guide& guide) {
                            smc::null_recorder rec;
                            return integ->radiance(r, rng, rec, st, guide);
                          },
-                         pilot_tally(sums_.size()), kind});
+                         pilot_tally(sums_.size()), kind, margin});
     };
     integrator_settings plain;
     plain.kind = estimator_kind::free_flight;
     plain.roulette_depth = opt_.integrator.roulette_depth;
     plain.max_bounces = opt_.integrator.max_bounces;
-    add(plain, pilot_result::plain);
-    if (resolved_.kind != estimator_kind::free_flight) add(resolved_, pilot_result::uncached);
+    // plain MC wins if it is more efficient; the render's own estimator without the cache, the
+    // same render but for the cache, must be kUncachedMargin times as efficient: the pilot
+    // sees a young cache, which gains as it learns (docs/results.md, "Safe by default")
+    add(plain, pilot_result::plain, 1.0);
+    if (resolved_.kind != estimator_kind::free_flight)
+      add(resolved_, pilot_result::uncached, kUncachedMargin);
     pilot_cache_ = pilot_tally(sums_.size());
   }
   // The pilot's outcome: none run yet (or none asked), the cache kept, plain MC (free flight)
@@ -190,6 +194,7 @@ class render_session {
     const bool harmonics = cache_->config().harmonics;  // derived state: not in the file
     *cache_ = std::move(loaded);
     cache_->set_harmonics(harmonics);
+    cache_->set_policy(opt_.cache.policy);  // this render's settings, not the file's
   }
   void save_cache(const std::string& path) {
     end_stage();
@@ -351,15 +356,20 @@ class render_session {
     }
     pilot_spent_ += std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
     seconds_ = pilot_spent_;
-    if (pilot_spent_ < pilot_seconds_ || pilot_cache_.passes < 2) return;
+    // it ends at its share of the budget once every candidate has two judged passes, or at
+    // three times its share whatever they have (a tiny budget: then the cache is kept unless
+    // a rival measured better)
+    const bool overdue = pilot_spent_ >= 3.0 * pilot_seconds_;
+    if (!overdue && (pilot_spent_ < pilot_seconds_ || pilot_cache_.passes < 2)) return;
     const double ec = pilot_cache_.efficiency();
-    double best = 0.0;
+    double best = 0.0, best_margin = 0.0;
     const rival* winner = nullptr;
     for (const rival& r : rivals_) {
       const double e = r.tally.efficiency();
-      if (e > best) {
-        best = e;
-        if (e > ec) winner = &r;
+      best = std::max(best, e);
+      if (e > ec * r.margin && e / r.margin > best_margin) {
+        best_margin = e / r.margin;
+        winner = &r;
       }
     }
     pilot_ratio_ = best > 0.0 ? ec / best : std::numeric_limits<double>::infinity();
@@ -377,12 +387,15 @@ class render_session {
     stats_ = path_stats();  // the image's passes' alone from here
   }
 
-  // A pilot rival: a render without the cache.
+  // A pilot rival: a render without the cache, and how much more efficient than the cache it
+  // must be to be chosen.
   struct rival {
     trace_fn trace;
     pilot_tally tally;
     pilot_result kind;
+    double margin;
   };
+  static constexpr double kUncachedMargin = 1.5;
 
   const world& scene_;
   render_options opt_;

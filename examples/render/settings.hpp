@@ -130,8 +130,8 @@ inline const std::vector<setting>& settings_table() {
           "off"),
       number<double>(
           "pilot", [](S& s) -> double& { return s.options.pilot; }, 0.0, 0.5,
-          "with --time and a cache: the share of the time a pilot against plain MC takes before "
-          "the more efficient goes on (0: no pilot)",
+          "with --time and a cache: the share of the time a pilot against plain MC and the "
+          "estimator without the cache takes before the most efficient goes on (0: no pilot)",
           "0"),
       [] {  // the vertex policy's uses besides the cache
         setting e;

@@ -18,6 +18,8 @@
 // (1 - ε)·p_cache + ε·p_phase (ε = default_defensive unless given). cv0 strategies that do not
 // use the cache at all (is0_cv0) record nothing; begin_phase() is that plain sample under any
 // strategy, for vertices where the cache does not pay (reads_cache() false: not recorded).
+// In-scatter vertices follow their leaf's vertex policy (vertex_policy.hpp) when the cache's
+// is enabled: its density, its control weight β, and plain vertices that read no more.
 //
 // Random numbers: three per direction, u ∈ [0, 1)³ (vertex_distribution::sample); the step
 // estimator takes a fourth for its branch.
@@ -288,11 +290,12 @@ class inscatter_estimator
   // free) read nothing more and are not recorded; the estimate is f/p_lobe either way.
   template <typename Phase>
   sample begin(const glm::vec3& x, const distribution_type<Phase>& d, const glm::vec3& u) const {
-    if (!follows_policy()) return sample_vertex(x, d, u);
-    const vertex_choice& c = d.leaf().choice();
+    // a distribution the policy did not make (its own constructor) is the strategy's
+    if (!follows_policy() || !d.use()) return sample_vertex(x, d, u);
+    const vertex_use use = *d.use();
     const auto r = d.sample(u);
     const Spectrum zero = spectrum_traits<Spectrum>::zero();
-    if (c.use == vertex_use::plain && !(u.x < cache_.policy().explore))
+    if (use == vertex_use::plain && !(u.x < cache_.policy().explore))
       return {x,    d.wo(),       r.direction, r.pdf, d.factor(r.direction),
               zero, zero,         std::nullopt, std::nullopt, vertex_use::plain};
     const leaf_view<Spectrum>& l = d.leaf();
@@ -308,7 +311,7 @@ class inscatter_estimator
             scale(g, beta),
             record_hint<Spectrum>{l.node(), l.shape(), r.cell, cached},
             vertex_policy_state<Spectrum>{d.unweighted_integral(), g, d.strategy_pdf(r), r.lobe_pdf},
-            c.use};
+            use};
   }
 
   // G + (f - g)/p with f = L·Φ for the traced L (finish = record + value).
@@ -329,6 +332,7 @@ class inscatter_estimator
     const vertex_choice& c = l.choice();
     if (!c.samples_cache()) d.sample_lobe();
     d.weight_control(c.use == vertex_use::plain ? 0.0f : c.beta);
+    d.set_use(c.use);
     return d;
   }
 

@@ -165,6 +165,19 @@ class radiance_cache {
           "smc::radiance_cache::set_harmonics: the harmonics would exceed memory_budget");
     }
   }
+  // Replaces the vertex policy's settings (e.g. on a loaded cache): every leaf's choice is
+  // brought within them and the snapshot rebuilt (a stage boundary for the readers);
+  // std::invalid_argument for invalid settings.
+  void set_policy(const vertex_policy_config& p) {
+    p.validate();
+    config_.policy = p;
+    for (index n = 0; n < index(tree_.node_count()); ++n) {
+      if (!tree_.is_leaf(n)) continue;
+      leaf_cache& c = tree_.payload(n);
+      c.set_policy(c.policy(), p.enabled ? policy_moments::allowed(c.choice(), p) : vertex_choice{});
+    }
+    snapshot_.rebuild(tree_, config_.harmonics);
+  }
   const tree_type& tree() const { return tree_; }
 
   // The leaf containing x (clamped into the bounds if outside; counted).

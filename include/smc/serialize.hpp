@@ -302,7 +302,7 @@ radiance_cache<Spectrum> load(std::istream& in, std::size_t memory_limit = std::
     try {
       leaves.push_back(leaf_t::from_cells(shape, c, q, counts, uniform == 1));
       leaves.back().set_residual_moment(m2, m2_count);
-      leaves.back().set_policy(policy, choice);
+      leaves.back().set_policy(policy, policy_moments::allowed(choice, cfg.policy));
     } catch (const std::invalid_argument& e) {
       throw serialize_error(std::string("smc::load: leaf ") + std::to_string(i) + ": " + e.what());
     }

@@ -36,6 +36,7 @@
 #include <cstdint>
 #include <cstdlib>
 #include <limits>
+#include <optional>
 
 namespace smc {
 
@@ -211,6 +212,9 @@ class vertex_distribution {
     return *this;
   }
   float control_weight() const { return beta_; }
+  // The vertex policy's choice applied to this distribution (inscatter_estimator), or none.
+  void set_use(vertex_use u) { use_ = u; }
+  const std::optional<vertex_use>& use() const { return use_; }
   // G and g before β (what the policy learns from).
   const Spectrum& unweighted_integral() const { return G_; }
   Spectrum unweighted_control(const sample_result& s, const Spectrum& cached) const {
@@ -344,6 +348,7 @@ class vertex_distribution {
   float eps_;              // 1: the lobe alone
   float mix_eps_ = -1.0f;  // the strategy's ε after sample_lobe() (< 0: not called)
   float beta_ = 1.0f;      // the control weight (weight_control)
+  std::optional<vertex_use> use_;  // the policy's use it follows (set_use)
   Spectrum G_;
   const lobe_table* table_ = nullptr;
   std::uint64_t table_generation_ = 0;

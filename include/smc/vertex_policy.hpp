@@ -66,7 +66,7 @@ struct vertex_policy_config {
     if (!(hysteresis >= 0.0f) || !std::isfinite(hysteresis))
       err << "hysteresis must be finite and >= 0; ";
     if (!(explore > 0.0f && explore <= 1.0f)) err << "explore must be in (0, 1]; ";
-    if (window < 1) err << "window must be >= 1; ";
+    if (window < 1 || window > (1u << 30)) err << "window must be in [1, 2^30]; ";
     const std::string msg = err.str();
     if (!msg.empty()) throw std::invalid_argument("smc::vertex_policy_config: " + msg);
   }
@@ -120,11 +120,18 @@ class policy_moments {
  public:
   std::uint32_t count() const { return count_; }
   // Adds one sample (window: the records after which the means become moving averages).
+  // A sample with a non-finite term, or one that would make a mean non-finite, is ignored.
   void add(const policy_sample& s, std::uint32_t window) {
     const std::uint32_t n = count_ < window ? count_ : window;
-    const float k = 1.0f / float(n + 1);
+    const float k = 1.0f / (float(n) + 1.0f);
+    float next[2][3];
     for (int i = 0; i < 2; ++i)
-      for (int j = 0; j < 3; ++j) m_[i][j] += (s.term[i][j] - m_[i][j]) * k;
+      for (int j = 0; j < 3; ++j) {
+        next[i][j] = m_[i][j] + (s.term[i][j] - m_[i][j]) * k;
+        if (!std::isfinite(next[i][j])) return;
+      }
+    for (int i = 0; i < 2; ++i)
+      for (int j = 0; j < 3; ++j) m_[i][j] = next[i][j];
     if (count_ != std::numeric_limits<std::uint32_t>::max()) ++count_;
   }
   // The running mean of term j (0: a, 1: b, 2: c) of density s.
@@ -160,6 +167,16 @@ class policy_moments {
     const double m =
         second_moment(c.samples_cache() ? 1 : 0, c.use == vertex_use::plain ? 0.0 : double(c.beta));
     return m > 0.0 ? m : 0.0;  // rounding can put it below 0
+  }
+  // A choice these settings allow (a stored one: the uses switched off become the cache,
+  // β = 1 unless learned).
+  static vertex_choice allowed(vertex_choice c, const vertex_policy_config& cfg) {
+    if ((c.use == vertex_use::plain && !cfg.plain) ||
+        (c.use == vertex_use::lobe_sampling && !cfg.lobe_sampling))
+      c.use = vertex_use::cache;
+    if (!cfg.learn_beta) c.beta = 1.0f;
+    if (c.use == vertex_use::plain) c.beta = 0.0f;
+    return c;
   }
   // The choice for the next stage, given this one's: the least moment, a tie going to the
   // cheaper use (plain, then lobe sampling); the current use is kept unless the best is
