@@ -1,6 +1,6 @@
 // Whether two radiance caches hold the same state: the same octree and, leaf by leaf, the same
-// coefficients, PDF coefficients, counters, residual moments and vertex-policy choices, bit for bit (determinism
-// tests: thread counts, wavefront against recursive).
+// coefficients, PDF coefficients, counters, residual moments and vertex-policy choices, bit for bit
+// (determinism tests: thread counts, wavefront against recursive).
 #pragma once
 
 #include "smc/radiance_cache.hpp"

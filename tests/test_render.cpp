@@ -688,8 +688,8 @@ TEST_CASE("the bunny asset loads as its provenance describes", "[render]") {
 // The pilot (docs/method.md, "The pilot"): with a time budget a cached render first measures
 // itself against plain MC and its estimator without the cache; where the cache is far less
 // efficient (the product form at g = 0.9 without the vertex policy: ~200 times, docs/results.md)
-// it goes on without it and records nothing more; where it is far more efficient (the test-bed) it keeps the cache. Without a
-// budget, or with pilot = 0, there is none.
+// it goes on without it and records nothing more; where it is far more efficient (the test-bed) it
+// keeps the cache. Without a budget, or with pilot = 0, there is none.
 TEST_CASE("the pilot keeps the more efficient of the cache and plain MC", "[render]") {
   world testbed;
   auto run = [&](world scene, float g, bool product, double pilot) {

@@ -94,7 +94,7 @@ std::string older_version(const std::string& v3, std::size_t nodes, std::size_t 
   std::size_t at = kNodes + 16 * nodes;
   for (std::size_t leaf = 0; leaf < leaves; ++leaf) {
     const std::uint64_t cells = std::uint64_t(get_u32(at)) * get_u32(at + 4);
-    out += v3.substr(at, keep_dir_depth ? kLeafHeaderV2 : 9);      // W, H, uniform (m2, count)
+    out += v3.substr(at, keep_dir_depth ? kLeafHeaderV2 : 9);     // W, H, uniform (m2, count)
     out += v3.substr(at + kLeafHeader, std::size_t(cells) * 20);  // cells: c (3), q, C
     at += kLeafHeader + std::size_t(cells) * 20;
   }

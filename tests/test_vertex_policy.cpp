@@ -371,9 +371,9 @@ TEST_CASE("MIS with the distribution's g and G is unbiased under the policy", "[
       const glm::vec3 wl = ls.direction;
       const float pl_l = ls.pdf, pl_c = light.pdf(wo, s.direction()), pc_l = d.pdf(wl);
       const glm::vec3 rc = (Lc * s.factor - s.g) / s.pdf;
-      const glm::vec3 rl = pl_l > 0.0f ? (smc_test::field(f, wl) * d.factor(wl) - d.control(wl)) /
-                                             pl_l
-                                       : glm::vec3(0.0f);
+      const glm::vec3 rl = pl_l > 0.0f
+                               ? (smc_test::field(f, wl) * d.factor(wl) - d.control(wl)) / pl_l
+                               : glm::vec3(0.0f);
       const glm::vec3 Li =
           d.integral() + rc * (s.pdf / (s.pdf + pl_c)) + rl * (pl_l / (pc_l + pl_l));
       stat.add(glm::dot(glm::dvec3(Li) - exact, glm::dvec3(1.0 / 3.0)));
@@ -383,9 +383,10 @@ TEST_CASE("MIS with the distribution's g and G is unbiased under the policy", "[
   }
 }
 
-TEST_CASE("bad policy terms are ignored, settings can be replaced, and a distribution the policy "
-          "did not make is the strategy's",
-          "[policy]") {
+TEST_CASE(
+    "bad policy terms are ignored, settings can be replaced, and a distribution the policy "
+    "did not make is the strategy's",
+    "[policy]") {
   SECTION("non-finite or overflowing terms leave the means as they were") {
     policy_moments m;
     const float inf = std::numeric_limits<float>::infinity();

@@ -195,20 +195,18 @@ int main(int argc, char** argv) {
         slice.at(i, j) = viridis(float(cache.tree().depth(leaf_id)) / max_depth);
         const auto& l = cache.leaf(leaf_id);
         const float shade = 0.35f + 0.65f * l.choice().beta;
-        const glm::vec3 colour = l.policy().count() < pc.min_count ? glm::vec3(0.5f)
-                                 : l.choice().use == smc::vertex_use::cache
-                                     ? glm::vec3(0.15f, 0.35f, 1.0f) * shade
-                                 : l.choice().use == smc::vertex_use::lobe_sampling
-                                     ? glm::vec3(0.1f, 0.9f, 0.2f) * shade
-                                     : glm::vec3(0.45f, 0.05f, 0.05f);
+        const glm::vec3 colour =
+            l.policy().count() < pc.min_count          ? glm::vec3(0.5f)
+            : l.choice().use == smc::vertex_use::cache ? glm::vec3(0.15f, 0.35f, 1.0f) * shade
+            : l.choice().use == smc::vertex_use::lobe_sampling ? glm::vec3(0.1f, 0.9f, 0.2f) * shade
+                                                               : glm::vec3(0.45f, 0.05f, 0.05f);
         policy.at(i, j) = colour;
       }
     for (int j = 1; j < size; ++j)
       for (int i = 1; i < size; ++i) {
         const auto id = ids[std::size_t(j) * std::size_t(size) + std::size_t(i)];
         if (id != ids[std::size_t(j - 1) * std::size_t(size) + std::size_t(i)] ||
-            id != ids[std::size_t(j) * std::size_t(size) + std::size_t(i - 1)])
-        {
+            id != ids[std::size_t(j) * std::size_t(size) + std::size_t(i - 1)]) {
           slice.at(i, j) *= 0.25f;
           policy.at(i, j) *= 0.25f;
         }

@@ -140,8 +140,8 @@ class render_session {
     piloting_ = true;
     auto add = [&](const integrator_settings& set, pilot_result kind, double margin) {
       auto integ = std::make_shared<integrator<smc::is0_cv0>>(scene_, *cache_, set);
-      rivals_.push_back({[integ](const ray& r, smc::pcg32& rng, path_stats& st, int,
-                                 std::uint64_t, const pixel_guide& guide) {
+      rivals_.push_back({[integ](const ray& r, smc::pcg32& rng, path_stats& st, int, std::uint64_t,
+                                 const pixel_guide& guide) {
                            smc::null_recorder rec;
                            return integ->radiance(r, rng, rec, st, guide);
                          },
@@ -238,8 +238,8 @@ class render_session {
   }
 
  private:
-  using trace_fn = std::function<glm::vec3(const ray&, smc::pcg32&, path_stats&, int,
-                                           std::uint64_t, const pixel_guide&)>;
+  using trace_fn = std::function<glm::vec3(const ray&, smc::pcg32&, path_stats&, int, std::uint64_t,
+                                           const pixel_guide&)>;
 
   // One pass of `trace` with pass index `pass` (its random numbers and record keys) into sums
   // and squares; its path statistics into *into; the per-pixel recent variance (the efficiency
@@ -259,8 +259,8 @@ class render_session {
       guide.cost = float(work / double(stats_.paths));
       guide.continuation_cost = float((work - double(stats_.paths)) / double(stats_.vertices));
     }
-    const bool guided = guide_variance &&
-                        opt_.integrator.splitting == splitting_kind::efficiency && spp_ >= 8;
+    const bool guided =
+        guide_variance && opt_.integrator.splitting == splitting_kind::efficiency && spp_ >= 8;
     const double n = double(spp_ + 1);  // the image's samples after this pass
     const std::function<void(int)> work = [&](int thread) {
       // Per-path counters live on this thread's stack and are written back once: adjacent
@@ -414,10 +414,10 @@ class render_session {
   path_stats stats_;
   integrator_settings resolved_;
   bool uses_cache_ = false;
-  int spp_ = 0;                    // passes in the image
-  std::uint64_t next_pass_ = 0;    // passes traced (the image's and the pilot's cache passes)
-  std::uint64_t rival_pass_ = 0;   // the pilot's rivals' passes
-  double seconds_ = 0.0;           // all passes' time, the pilot's included
+  int spp_ = 0;                   // passes in the image
+  std::uint64_t next_pass_ = 0;   // passes traced (the image's and the pilot's cache passes)
+  std::uint64_t rival_pass_ = 0;  // the pilot's rivals' passes
+  double seconds_ = 0.0;          // all passes' time, the pilot's included
   bool piloting_ = false;
   double pilot_seconds_ = 0.0, pilot_spent_ = 0.0, pilot_ratio_ = 0.0;
   pilot_tally pilot_cache_, scratch_;

@@ -296,22 +296,23 @@ class inscatter_estimator
     const auto r = d.sample(u);
     const Spectrum zero = spectrum_traits<Spectrum>::zero();
     if (use == vertex_use::plain && !(u.x < cache_.policy().explore))
-      return {x,    d.wo(),       r.direction, r.pdf, d.factor(r.direction),
-              zero, zero,         std::nullopt, std::nullopt, vertex_use::plain};
+      return {x,    d.wo(), r.direction,  r.pdf,        d.factor(r.direction),
+              zero, zero,   std::nullopt, std::nullopt, vertex_use::plain};
     const leaf_view<Spectrum>& l = d.leaf();
     const Spectrum cached = d.cached_radiance_at(r.st);
     const Spectrum g = d.unweighted_control(r, cached);
     const float beta = d.control_weight();
-    return {x,
-            d.wo(),
-            r.direction,
-            r.pdf,
-            d.factor(r.direction),
-            scale(d.unweighted_integral(), beta),
-            scale(g, beta),
-            record_hint<Spectrum>{l.node(), l.shape(), r.cell, cached},
-            vertex_policy_state<Spectrum>{d.unweighted_integral(), g, d.strategy_pdf(r), r.lobe_pdf},
-            use};
+    return {
+        x,
+        d.wo(),
+        r.direction,
+        r.pdf,
+        d.factor(r.direction),
+        scale(d.unweighted_integral(), beta),
+        scale(g, beta),
+        record_hint<Spectrum>{l.node(), l.shape(), r.cell, cached},
+        vertex_policy_state<Spectrum>{d.unweighted_integral(), g, d.strategy_pdf(r), r.lobe_pdf},
+        use};
   }
 
   // G + (f - g)/p with f = L·Φ for the traced L (finish = record + value).

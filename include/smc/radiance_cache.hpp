@@ -174,7 +174,8 @@ class radiance_cache {
     for (index n = 0; n < index(tree_.node_count()); ++n) {
       if (!tree_.is_leaf(n)) continue;
       leaf_cache& c = tree_.payload(n);
-      c.set_policy(c.policy(), p.enabled ? policy_moments::allowed(c.choice(), p) : vertex_choice{});
+      c.set_policy(c.policy(),
+                   p.enabled ? policy_moments::allowed(c.choice(), p) : vertex_choice{});
     }
     snapshot_.rebuild(tree_, config_.harmonics);
   }

@@ -345,9 +345,9 @@ class vertex_distribution {
   const Lobe* lobe_;
   glm::vec3 wo_;
   vertex_form form_;
-  float eps_;              // 1: the lobe alone
-  float mix_eps_ = -1.0f;  // the strategy's ε after sample_lobe() (< 0: not called)
-  float beta_ = 1.0f;      // the control weight (weight_control)
+  float eps_;                      // 1: the lobe alone
+  float mix_eps_ = -1.0f;          // the strategy's ε after sample_lobe() (< 0: not called)
+  float beta_ = 1.0f;              // the control weight (weight_control)
   std::optional<vertex_use> use_;  // the policy's use it follows (set_use)
   Spectrum G_;
   const lobe_table* table_ = nullptr;
