@@ -186,9 +186,10 @@ TEST_CASE("the reweighted moments estimate every choice's second moment", "[poli
         }
       }
     }
-    auto mean_se = [n](double sum, double sum2) {
-      const double m = sum / n;
-      return std::pair<double, double>{m, std::sqrt(std::max(sum2 / n - m * m, 0.0) / n)};
+    const double count = n;
+    auto mean_se = [count](double sum, double sum2) {
+      const double m = sum / count;
+      return std::pair<double, double>{m, std::sqrt(std::max(sum2 / count - m * m, 0.0) / count)};
     };
     for (int s = 0; s < 2; ++s)
       for (int b = 0; b < 2; ++b) {
