@@ -9,6 +9,7 @@
 #include <catch2/catch.hpp>
 
 #include <cmath>
+#include <deque>
 #include <limits>
 #include <memory>
 #include <optional>
@@ -692,7 +693,9 @@ TEST_CASE("the bunny asset loads as its provenance describes", "[render]") {
 // keeps the cache. Without a budget, or with pilot = 0, there is none.
 TEST_CASE("the pilot keeps the more efficient of the cache and plain MC", "[render]") {
   world testbed;
-  auto run = [&](world scene, float g, bool product, double pilot) {
+  std::deque<world> scenes;  // a session reads its scene while it lives
+  auto run = [&](float g, bool product, double pilot) {
+    world& scene = scenes.emplace_back(testbed);
     scene.anisotropy = g;
     scene.albedo = 0.5f;  // where the cache gains most early (docs/results.md, "Equal time")
     render_options o = small("is1_cv2", estimator_kind::ray_cv, 3, 32);
@@ -707,7 +710,7 @@ TEST_CASE("the pilot keeps the more efficient of the cache and plain MC", "[rend
     while (s->seconds() < 2.0 || s->spp() == 0) s->run_pass();
     return s;
   };
-  const auto bad = run(testbed, 0.9f, true, 0.3);
+  const auto bad = run(0.9f, true, 0.3);
   INFO("product g 0.9: ratio " << bad->pilot_ratio());
   CHECK((bad->pilot() == render_session::pilot_result::plain ||
          bad->pilot() == render_session::pilot_result::uncached));
@@ -716,14 +719,14 @@ TEST_CASE("the pilot keeps the more efficient of the cache and plain MC", "[rend
   bad->run_pass();
   bad->end_stage();
   CHECK(bad->cache().stats().records == records);  // nothing recorded after the switch
-  const auto good = run(testbed, 0.0f, false, 0.3);
+  const auto good = run(0.0f, false, 0.3);
   INFO("isotropic: ratio " << good->pilot_ratio());
   WARN("pilot ratios: product g 0.9 " << bad->pilot_ratio() << ", isotropic "
                                       << good->pilot_ratio());
   CHECK(good->pilot() == render_session::pilot_result::cache);
   CHECK(good->pilot_ratio() > 1.0);
   CHECK(good->spp() == int(good->pass_means().size()));
-  const auto none = run(testbed, 0.0f, false, 0.0);
+  const auto none = run(0.0f, false, 0.0);
   CHECK(none->pilot() == render_session::pilot_result::none);
   render_session plain(testbed, small("mc", estimator_kind::free_flight, 3, 16));
   plain.set_time_budget(1.0);
