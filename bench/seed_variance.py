@@ -8,25 +8,13 @@ usage: seed_variance.py SMC_RENDER "SCENE ARGS" SPP K "SETTING ARGS" ["SETTING A
   e.g. seed_variance.py build/release/examples/smc-render "--scene window" 128 40 \\
            "--policy off" "--policy-uses beta" ""
 """
-import array
 import os
 import subprocess
 import sys
 import tempfile
 import time
 
-
-def read_pfm(path):
-    with open(path, "rb") as f:
-        if f.readline().strip() != b"PF":
-            raise ValueError(path + ": not an RGB PFM")
-        f.readline()
-        scale = float(f.readline())
-        a = array.array("f")
-        a.frombytes(f.read())
-        if scale > 0:
-            a.byteswap()
-        return a
+from compare_renders import read_pfm  # the same PFM reader
 
 
 def main():
