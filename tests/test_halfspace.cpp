@@ -183,3 +183,20 @@ TEST_CASE("halfspace: a render with a pilot is unbiased whichever it keeps", "[h
   CHECK(s.spp() == int(s.pass_means().size()));
   check_exact(mean_of_passes(s.pass_means()), exact);
 }
+
+// The tuning window (renderer.hpp; docs/method.md, "The pilot"): its passes, of the cache as
+// configured and of the candidates, are all in the image, and the one kept goes on; the image
+// stays unbiased.
+TEST_CASE("halfspace: a render through the tuning window is unbiased", "[halfspace]") {
+  const world scene = halfspace(0.8f, 1.0f);
+  const double exact = chandrasekhar_h(0.8f).exit_radiance(1.0);
+  render_options o = options("is1_cv2", estimator_kind::ray_cv, 23);
+  o.pilot = 0.0;
+  render_session s(scene, o);
+  REQUIRE(s.retuned_candidates().size() == 2);  // camera split 2, ray-cv below
+  s.set_time_budget(2.0);
+  while (s.seconds() < 2.0) s.run_pass();
+  INFO((s.retuned() ? "retuned" : "as configured") << ", image passes " << s.spp());
+  CHECK(s.tuning_report().size() == 3);
+  check_exact(mean_of_passes(s.pass_means()), exact);
+}

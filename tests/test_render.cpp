@@ -701,6 +701,7 @@ TEST_CASE("the pilot keeps the more efficient of the cache and plain MC", "[rend
     render_options o = small("is1_cv2", estimator_kind::ray_cv, 3, 32);
     o.threads = 2;
     o.pilot = pilot;
+    o.tuning = false;
     if (product) {
       o.integrator.phase_method = smc::phase_method::product;
       o.cache.policy.enabled = false;
@@ -724,6 +725,7 @@ TEST_CASE("the pilot keeps the more efficient of the cache and plain MC", "[rend
   WARN("pilot ratios: product g 0.9 " << bad->pilot_ratio() << ", isotropic "
                                       << good->pilot_ratio());
   CHECK(good->pilot() == render_session::pilot_result::cache);
+  CHECK(good->uses_cache());
   CHECK(good->pilot_ratio() > 1.0);
   CHECK(good->spp() == int(good->pass_means().size()));
   const auto none = run(0.0f, false, 0.0);
@@ -733,4 +735,57 @@ TEST_CASE("the pilot keeps the more efficient of the cache and plain MC", "[rend
   plain.run_pass();
   CHECK(plain.pilot() == render_session::pilot_result::none);
   CHECK(plain.spp() == 1);
+}
+
+// The tuning window (docs/method.md, "The pilot"): a timed render races the cache as configured
+// against the other camera split and the other deep estimator, the choices the settings leave
+// automatic, with every pass in the image and every candidate recording, and goes on with one
+// of them. Choices the settings make are not raced.
+TEST_CASE("the tuning window races the automatic choices and keeps one", "[render]") {
+  world scene;
+  scene.albedo = 0.5f;
+  render_options o = small("is1_cv2", estimator_kind::ray_cv, 5, 16);
+  o.pilot = 0.0;
+  {
+    render_session s(scene, o);
+    const auto c = s.retuned_candidates();
+    REQUIRE(c.size() == 2);
+    CHECK(*c[0].camera_split == 2.0f);  // the test-bed's rule gives 5
+    CHECK(*c[1].deep == estimator_kind::free_flight);
+    s.set_time_budget(1.0);
+    std::uint64_t records = 0;
+    while (s.seconds() < 1.0) {
+      s.run_pass();
+      if (s.tuning_report().empty()) records = s.cache().stats().records;
+    }
+    REQUIRE(s.tuning_report().size() == 3);
+    for (const auto& e : s.tuning_report()) {
+      INFO(e.label << ": efficiency " << e.efficiency << ", " << e.passes << " passes");
+      CHECK(e.passes >= 4);
+      CHECK(e.efficiency > 0.0);
+    }
+    WARN("tuning: " << (s.retuned() ? "retuned" : "as configured"));
+    const integrator_settings& used = s.integrator_used();
+    CHECK((!s.retuned() || *used.camera_split == 2.0f || *used.deep == estimator_kind::free_flight));
+    CHECK(s.uses_cache());
+    CHECK(s.cache().stats().records > records);  // the cache learns on after the window
+    CHECK(s.spp() == int(s.pass_means().size()));
+  }
+  render_options fixed = o;
+  fixed.integrator.camera_split = 5.0f;
+  fixed.integrator.deep = estimator_kind::ray_cv;
+  CHECK(render_session(scene, fixed).retuned_candidates().empty());
+  render_options asked = fixed;  // as settings.hpp's resolve() leaves them: the request kept
+  asked.asked = o.integrator;
+  CHECK(render_session(scene, asked).retuned_candidates().size() == 2);
+  render_options off = o;
+  off.tuning = false;
+  render_session none(scene, off);
+  none.set_time_budget(0.5);
+  while (none.seconds() < 0.5) none.run_pass();
+  CHECK(none.tuning_report().empty());
+  CHECK_FALSE(none.retuned());
+  render_options eff = o;
+  eff.integrator.splitting = splitting_kind::efficiency;
+  CHECK(render_session(scene, eff).retuned_candidates().empty());
 }

@@ -140,16 +140,31 @@ int main(int argc, char** argv) {
         "time %.3f s, %d spp, %.3g paths/s, %.3g vertices/s, %.2f vertices/path, max weight %.1f\n",
         secs, session.spp(), double(st.paths) / secs, double(st.vertices) / secs,
         double(st.vertices) / double(st.paths), double(st.max_weight));
-    if (session.pilot() != render::render_session::pilot_result::none)
-      std::printf(
-          "pilot: %.2f s against plain MC and the estimator without the cache, the cache %.3gx "
-          "as efficient as the better: %s\n",
-          session.pilot_seconds(), session.pilot_ratio(),
-          session.pilot() == render::render_session::pilot_result::cache
-              ? "kept the cache"
-              : (session.pilot() == render::render_session::pilot_result::plain
-                     ? "plain MC (free flight) from then on"
-                     : "the estimator without the cache from then on"));
+    {
+      using pr = render::render_session::pilot_result;
+      const pr p = session.pilot();
+      if (p != pr::none)
+        std::printf(
+            "pilot: %.2f s against plain MC and the estimator without the cache, the cache %.3gx "
+            "as efficient as the better: %s\n",
+            session.pilot_seconds(), session.pilot_ratio(),
+            p == pr::cache   ? "kept the cache"
+            : p == pr::plain ? "plain MC (free flight) from then on"
+                             : "the estimator without the cache from then on");
+      // efficiency: 1 / (variance x seconds) per pass, over the judged passes
+      auto report = [](const char* what, const auto& entries) {
+        if (entries.empty()) return;
+        std::printf("%s efficiency (judged passes):", what);
+        for (const auto& e : entries)
+          std::printf(" %s %.3g (%d)%s", e.label.c_str(), e.efficiency, e.passes,
+                      &e == &entries.back() ? "\n" : ";");
+      };
+      report("pilot", session.pilot_report());
+      report("tuning window", session.tuning_report());
+      if (!session.tuning_report().empty())
+        std::printf("tuning window: %s\n", session.retuned() ? "retuned (the estimator line above)"
+                                                             : "kept the settings as configured");
+    }
     if (session.uses_cache()) {  // the vertex policy's choices, per bounce
       std::printf("in-scatter vertices (cache / lobe sampling / plain / no cache read):");
       for (int b = 0; b < render::path_stats::bounce_rows; ++b) {

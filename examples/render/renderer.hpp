@@ -4,9 +4,9 @@
 //   staged (default): each thread buffers its records; after every stage_spp passes they are
 //     merged in key order (smc::merge_stage). Any thread count gives the same image.
 //   immediate: the paper's exact online updates, one thread.
-// With a time budget, a pilot first measures the cache's efficiency against plain MC and the
-// same estimator without the cache and keeps the best; its passes are not in the image
-// (docs/method.md, "The pilot").
+// With a time budget, a pilot first measures the cache's efficiency against plain MC, the same
+// estimator without the cache and the cache with the other camera split and deep estimator,
+// and keeps the best; its passes are not in the image (docs/method.md, "The pilot").
 // Shared by smc-render, the Figure 3 study and the integrator tests.
 #pragma once
 
@@ -26,6 +26,7 @@
 #include <fstream>
 #include <functional>
 #include <memory>
+#include <optional>
 #include <stdexcept>
 #include <string>
 #include <thread>
@@ -56,6 +57,10 @@ struct render_options {
   int stage_spp = 1;  // passes per stage (staged learning)
   std::string strategy = "is1_cv2";
   integrator_settings integrator;
+  // the integrator settings as asked, before the automatic choices were made in `integrator`
+  // (settings.hpp, resolve); unset: `integrator` is as asked. The pilot measures the choices
+  // left automatic both ways (render_session::retuned_candidates).
+  std::optional<integrator_settings> asked;
   // the library's defaults (spatial depth 4, directional resolution capped at 16 × 8, T = 128:
   // the fastest at equal time, docs/results.md "Equal time"); bounds: the medium's box
   smc::radiance_cache_config cache;
@@ -66,6 +71,10 @@ struct render_options {
   // pilot against plain MC (free flight) and the same estimator without the cache, and keeps
   // the most efficient (docs/method.md, "The pilot"); this share of the budget, 0: none.
   double pilot = 0.03;
+  // ... and, if the pilot keeps the cache, a tuning window that races the cache as configured
+  // against the other values of the global choices left automatic (render_session::
+  // retuned_candidates; docs/method.md, "The pilot")
+  bool tuning = true;
 };
 
 // splitmix64: decorrelates (seed, pass) into a generator position.
@@ -77,6 +86,9 @@ inline std::uint64_t mix64(std::uint64_t x) {
 }
 
 class render_session {
+  using trace_fn = std::function<glm::vec3(const ray&, smc::pcg32&, path_stats&, int, std::uint64_t,
+                                           const pixel_guide&)>;
+
  public:
   render_session(const render_session&) = delete;  // trace_ captures this
   render_session& operator=(const render_session&) = delete;
@@ -102,23 +114,15 @@ class render_session {
     const bool known = smc::dispatch_strategy(opt.strategy.c_str(), [&](auto strategy) {
       using S = decltype(strategy);
       uses_cache_ = S::uses_cache;
-      auto integ = std::make_shared<integrator<S>>(scene_, *cache_, opt_.integrator);
-      resolved_ = integ->settings();
-      // the harmonic control variate reads the leaves' projections (smc::radiance_cache_config)
-      cache_->set_harmonics(S::uses_cache && resolved_.phase_aware.value_or(false) &&
-                            resolved_.phase_method == smc::phase_method::harmonic);
-      trace_ = [this, integ](const ray& r, smc::pcg32& rng, path_stats& st, int thread,
-                             std::uint64_t key, const pixel_guide& guide) {
-        if (opt_.learning == learning_mode::immediate) {
-          smc::immediate_recorder<> rec(*cache_);
-          return integ->radiance(r, rng, rec, st, guide);
-        }
-        auto& rec = staged_[std::size_t(thread)];
-        rec.begin_path(key);
-        return integ->radiance(r, rng, rec, st, guide);
+      make_trace_ = [this](const integrator_settings& set, bool record, integrator_settings* used) {
+        return traced<S>(set, record, used);
       };
+      trace_ = make_trace_(opt_.integrator, true, &resolved_);
     });
     if (!known) throw std::invalid_argument("unknown strategy '" + opt.strategy + "'");
+    // the harmonic control variate reads the leaves' projections (smc::radiance_cache_config)
+    cache_->set_harmonics(uses_cache_ && resolved_.phase_aware.value_or(false) &&
+                          resolved_.phase_method == smc::phase_method::harmonic);
   }
 
   // One pass: one sample per pixel, pixels in tiles over the threads, into the image (or,
@@ -126,47 +130,89 @@ class render_session {
   void run_pass() {
     if (piloting_) return pilot_pass();
     const auto start = std::chrono::steady_clock::now();
-    pass_means_.push_back(trace_pass(trace_, next_pass_++, sums_, squares_, &stats_, true));
+    // in the tuning window, the candidate still racing that has had the least time so far
+    tuning_entry* t = nullptr;
+    if (!tuning_.empty() && seconds_ >= tune_from_)
+      for (auto& e : tuning_)
+        if (e.racing && (!t || e.tally.seconds < t->tally.seconds)) t = &e;
+    pass_means_.push_back(trace_pass(t ? t->trace : trace_, next_pass_++, sums_, squares_, &stats_,
+                                     true, t ? &t->tally : nullptr));
     ++spp_;
     if (opt_.learning == learning_mode::staged && next_pass_ % opt_.stage_spp == 0) end_stage();
-    seconds_ += std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+    const double dt =
+        std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+    seconds_ += dt;
+    if (t) {
+      ++t->tally.passes;
+      t->tally.seconds += dt;
+      race();
+    }
   }
 
-  // Starts the pilot (render_options::pilot) for a render of this many seconds: a strategy
-  // with a cache only, before the first pass.
+  // Starts the pilot (render_options::pilot) and the tuning window (render_options::tuning)
+  // for a render of this many seconds: a strategy with a cache only, before the first pass.
   void set_time_budget(double seconds) {
-    if (!(opt_.pilot > 0.0) || !uses_cache_ || next_pass_ > 0 || !(seconds > 0.0)) return;
-    pilot_seconds_ = opt_.pilot * seconds;
-    piloting_ = true;
-    auto add = [&](const integrator_settings& set, pilot_result kind, double margin) {
-      auto integ = std::make_shared<integrator<smc::is0_cv0>>(scene_, *cache_, set);
-      rivals_.push_back({[integ](const ray& r, smc::pcg32& rng, path_stats& st, int, std::uint64_t,
-                                 const pixel_guide& guide) {
-                           smc::null_recorder rec;
-                           return integ->radiance(r, rng, rec, st, guide);
-                         },
-                         pilot_tally(sums_.size()), kind, margin});
-    };
-    integrator_settings plain;
-    plain.kind = estimator_kind::free_flight;
-    plain.roulette_depth = opt_.integrator.roulette_depth;
-    plain.max_bounces = opt_.integrator.max_bounces;
-    // plain MC wins if it is more efficient; the render's own estimator without the cache, the
-    // same render but for the cache, must be kUncachedMargin times as efficient: the pilot
-    // sees a young cache, which gains as it learns (docs/results.md, "Safe by default")
-    add(plain, pilot_result::plain, 1.0);
-    if (resolved_.kind != estimator_kind::free_flight)
-      add(resolved_, pilot_result::uncached, kUncachedMargin);
-    pilot_cache_ = pilot_tally(sums_.size());
+    if (!uses_cache_ || next_pass_ > 0 || !(seconds > 0.0)) return;
+    if (opt_.pilot > 0.0) start_pilot(opt_.pilot * seconds);
+    // the tuning window, if the cache is kept: the cache as configured against itself with each
+    // global choice the settings leave to the rules made the other way
+    const auto candidates = opt_.tuning ? retuned_candidates() : std::vector<integrator_settings>();
+    if (candidates.empty()) return;
+    tuning_.push_back({trace_, pilot_tally(sums_.size()), resolved_, "as configured"});
+    for (const integrator_settings& set : candidates) {
+      integrator_settings used;
+      trace_fn t = make_trace_(set, true, &used);
+      std::string label = *used.camera_split != *resolved_.camera_split
+                              ? "camera split " + std::to_string(int(*used.camera_split))
+                              : std::string(estimator_name(*used.deep)) + " below";
+      tuning_.push_back({std::move(t), pilot_tally(sums_.size()), used, std::move(label)});
+    }
+    tune_from_ = kTuning[0] * seconds;
+    tune_until_ = kTuning[1] * seconds;
   }
-  // The pilot's outcome: none run yet (or none asked), the cache kept, plain MC (free flight)
-  // or the render's estimator without the cache chosen.
+  // The pilot's outcome: none run yet (or none asked), the cache kept, plain MC (free flight) or
+  // the render's estimator without the cache chosen.
   enum class pilot_result { none, cache, plain, uncached };
   pilot_result pilot() const { return pilot_result_; }
-  // The efficiency (1 / (variance × seconds) per pass) of the cache over the best rival's in
-  // the pilot.
+  // The efficiency (1 / (variance × seconds) per pass) of the cache as configured over the
+  // best rival's without a cache in the pilot.
   double pilot_ratio() const { return pilot_ratio_; }
   double pilot_seconds() const { return pilot_spent_; }
+  // Each candidate's efficiency over its last judged window and its passes there, the cache as
+  // configured first: what the pilot's choice was made from, and the tuning window's.
+  struct pilot_entry {
+    std::string label;
+    double efficiency;
+    int passes;
+  };
+  const std::vector<pilot_entry>& pilot_report() const { return pilot_report_; }
+  const std::vector<pilot_entry>& tuning_report() const { return tuning_report_; }
+  // Whether the tuning window replaced the settings as configured (integrator_used: the new).
+  bool retuned() const { return retuned_; }
+
+  // The candidates of the tuning window (docs/method.md, "The pilot"): for each global choice
+  // of the ray-cv estimator with the residual roulette that the settings leave unset, the other
+  // value from the one its rule gives — the camera split (2 or 5) and the estimator below the
+  // camera segment (ray-cv or free flight with the cache on the camera segment only).
+  std::vector<integrator_settings> retuned_candidates() const {
+    std::vector<integrator_settings> out;
+    const integrator_settings& asked = opt_.asked ? *opt_.asked : opt_.integrator;
+    if (!uses_cache_ || resolved_.kind != estimator_kind::ray_cv ||
+        asked.splitting != splitting_kind::roulette)
+      return out;
+    if (!asked.camera_split) {
+      integrator_settings s = asked;
+      s.camera_split = *resolved_.camera_split == kSplits[0] ? kSplits[1] : kSplits[0];
+      out.push_back(s);
+    }
+    if (!asked.deep && !asked.cache_bounces) {
+      integrator_settings s = asked;
+      s.deep = *resolved_.deep == estimator_kind::ray_cv ? estimator_kind::free_flight
+                                                         : estimator_kind::ray_cv;
+      out.push_back(s);
+    }
+    return out;
+  }
 
   // The stage boundary: merge the threads' records into the cache (also call it before
   // saving or inspecting a cache mid-stage).
@@ -238,14 +284,60 @@ class render_session {
   }
 
  private:
-  using trace_fn = std::function<glm::vec3(const ray&, smc::pcg32&, path_stats&, int, std::uint64_t,
-                                           const pixel_guide&)>;
+  // A pilot candidate's passes: per-pixel sums over the passes it is judged on, their count and
+  // time.
+  struct pilot_tally {
+    std::vector<glm::dvec3> sums, squares;
+    int passes = 0;
+    double seconds = 0.0;
+    pilot_tally() = default;
+    explicit pilot_tally(std::size_t pixels)
+        : sums(pixels, glm::dvec3(0.0)), squares(pixels, glm::dvec3(0.0)) {}
+    // 1 / (mean per-pixel variance of one pass × seconds per pass); 0 without two passes
+    double efficiency() const {
+      if (passes < 2 || !(seconds > 0.0)) return 0.0;
+      const double n = double(passes);
+      double var = 0.0;
+      for (std::size_t i = 0; i < sums.size(); ++i) {
+        const glm::dvec3 m = sums[i] / n;
+        const glm::dvec3 v = (squares[i] / n - m * m) * (n / (n - 1.0));
+        var += (v.x + v.y + v.z) / 3.0;
+      }
+      var /= double(sums.size());
+      return var > 0.0 ? 1.0 / (var * seconds / n) : std::numeric_limits<double>::infinity();
+    }
+  };
+
+  // A trace of strategy S with these settings (resolved into *used): recording into the cache
+  // (the staged recorders, or at once) or only reading it (a pilot rival).
+  template <typename S>
+  trace_fn traced(const integrator_settings& set, bool record, integrator_settings* used) {
+    auto integ = std::make_shared<integrator<S>>(scene_, *cache_, set);
+    if (used) *used = integ->settings();
+    if (!record)
+      return [integ](const ray& r, smc::pcg32& rng, path_stats& st, int, std::uint64_t,
+                     const pixel_guide& guide) {
+        smc::null_recorder rec;
+        return integ->radiance(r, rng, rec, st, guide);
+      };
+    return [this, integ](const ray& r, smc::pcg32& rng, path_stats& st, int thread,
+                         std::uint64_t key, const pixel_guide& guide) {
+      if (opt_.learning == learning_mode::immediate) {
+        smc::immediate_recorder<> rec(*cache_);
+        return integ->radiance(r, rng, rec, st, guide);
+      }
+      auto& rec = staged_[std::size_t(thread)];
+      rec.begin_path(key);
+      return integ->radiance(r, rng, rec, st, guide);
+    };
+  }
 
   // One pass of `trace` with pass index `pass` (its random numbers and record keys) into sums
   // and squares; its path statistics into *into; the per-pixel recent variance (the efficiency
   // splitting's) with `guide_variance`. Returns the pass's mean over pixels and channels.
   double trace_pass(const trace_fn& trace, std::uint64_t pass, std::vector<glm::dvec3>& sums,
-                    std::vector<glm::dvec3>& squares, path_stats* into, bool guide_variance) {
+                    std::vector<glm::dvec3>& squares, path_stats* into, bool guide_variance,
+                    pilot_tally* also = nullptr) {
     const int tiles_x = (opt_.width + opt_.tile - 1) / opt_.tile;
     const int tiles = tiles_x * ((opt_.height + opt_.tile - 1) / opt_.tile);
     std::atomic<int> next{0};
@@ -280,6 +372,10 @@ class render_session {
             const glm::dvec3 L(trace(r, rng, local, thread, key, g));
             sums[pixel] += L;
             squares[pixel] += L * L;
+            if (also) {
+              also->sums[pixel] += L;
+              also->squares[pixel] += L * L;
+            }
             if (guide_variance) {
               // the sample variance of recent samples (an exponential window of 64 passes)
               const double mean = (sums[pixel].x + sums[pixel].y + sums[pixel].z) / (3.0 * n);
@@ -301,37 +397,43 @@ class render_session {
     return total / (3.0 * double(sums.size()));
   }
 
-  // A pilot candidate's passes: per-pixel sums over the passes it is judged on, their count and
-  // time.
-  struct pilot_tally {
-    std::vector<glm::dvec3> sums, squares;
-    int passes = 0;
-    double seconds = 0.0;
-    pilot_tally() = default;
-    explicit pilot_tally(std::size_t pixels)
-        : sums(pixels, glm::dvec3(0.0)), squares(pixels, glm::dvec3(0.0)) {}
-    // 1 / (mean per-pixel variance of one pass × seconds per pass); 0 without two passes
-    double efficiency() const {
-      if (passes < 2 || !(seconds > 0.0)) return 0.0;
-      const double n = double(passes);
-      double var = 0.0;
-      for (std::size_t i = 0; i < sums.size(); ++i) {
-        const glm::dvec3 m = sums[i] / n;
-        const glm::dvec3 v = (squares[i] / n - m * m) * (n / (n - 1.0));
-        var += (v.x + v.y + v.z) / 3.0;
-      }
-      var /= double(sums.size());
-      return var > 0.0 ? 1.0 / (var * seconds / n) : std::numeric_limits<double>::infinity();
-    }
-  };
+  // The pilot against the renders without the cache, for this many seconds.
+  void start_pilot(double seconds) {
+    pilot_seconds_ = seconds;
+    piloting_ = true;
+    auto add = [&](trace_fn trace, const integrator_settings& used, pilot_result kind,
+                   double margin, std::string label) {
+      rivals_.push_back(
+          {std::move(trace), pilot_tally(sums_.size()), kind, margin, used, std::move(label)});
+    };
+    auto uncached = [&](const integrator_settings& set, pilot_result kind, double margin,
+                        const char* label) {
+      integrator_settings used;
+      trace_fn t = traced<smc::is0_cv0>(set, false, &used);
+      add(std::move(t), used, kind, margin, label);
+    };
+    integrator_settings plain;
+    plain.kind = estimator_kind::free_flight;
+    plain.roulette_depth = opt_.integrator.roulette_depth;
+    plain.max_bounces = opt_.integrator.max_bounces;
+    // plain MC wins if it is more efficient; the render's own estimator without the cache, the
+    // same render but for the cache, must be kUncachedMargin times as efficient: the pilot
+    // sees a young cache, which gains as it learns (docs/results.md, "Safe by default")
+    uncached(plain, pilot_result::plain, 1.0, "plain MC");
+    if (resolved_.kind != estimator_kind::free_flight)
+      uncached(resolved_, pilot_result::uncached, kUncachedMargin, "without the cache");
+    pilot_cache_ = pilot_tally(sums_.size());
+    judge_from_ = 0.5 * pilot_seconds_;
+    judge_until_ = pilot_seconds_;
+  }
 
-  // One pilot step: a pass of the cache (learning; judged once the pilot is half over), then
-  // passes of each rival until each has had a third of the cache's time. At the pilot's end
-  // the most efficient goes on, and the image starts empty: no pilot pass is in it, so the
+  // One pilot step: a pass of the cache (learning; judged over the pilot's second half), then
+  // passes of each rival until each has had a third of the cache's judged time. At the pilot's
+  // end the most efficient goes on, and the image starts empty: no pilot pass is in it, so the
   // choice cannot bias it.
   void pilot_pass() {
     const auto start = std::chrono::steady_clock::now();
-    const bool judged = pilot_spent_ >= 0.5 * pilot_seconds_;
+    const bool judged = pilot_spent_ >= judge_from_;
     if (scratch_.sums.empty()) scratch_ = pilot_tally(sums_.size());
     pilot_tally& c = judged ? pilot_cache_ : scratch_;
     trace_pass(trace_, next_pass_++, c.sums, c.squares, &stats_, false);
@@ -341,17 +443,21 @@ class render_session {
     if (judged) {
       ++c.passes;
       c.seconds += cache_time;
+      judged_seconds_ += cache_time;
     }
     path_stats ignored;
     for (std::size_t k = 0; k < rivals_.size(); ++k) {
-      pilot_tally& p = rivals_[k].tally;
-      while (p.seconds < pilot_cache_.seconds / 3.0 || (judged && p.passes < 2)) {
+      rival& r = rivals_[k];
+      while (r.spent < judged_seconds_ / 3.0 || (judged && r.tally.passes < 2)) {
         const auto t0 = std::chrono::steady_clock::now();
-        // each rival's own random numbers (bits 61-62), apart from the cache's passes
-        trace_pass(rivals_[k].trace, rival_pass_++ | (std::uint64_t(k + 1) << 61), p.sums,
-                   p.squares, &ignored, false);
-        ++p.passes;
-        p.seconds += std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+        // each rival's own random numbers (bits 59-62), apart from the cache's passes
+        trace_pass(r.trace, rival_pass_++ | (std::uint64_t(k + 1) << 59), r.tally.sums,
+                   r.tally.squares, &ignored, false);
+        const double t =
+            std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+        ++r.tally.passes;
+        r.tally.seconds += t;
+        r.spent += t;
       }
     }
     pilot_spent_ += std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
@@ -360,7 +466,7 @@ class render_session {
     // three times its share whatever they have (a tiny budget: then the cache is kept unless
     // a rival measured better)
     const bool overdue = pilot_spent_ >= 3.0 * pilot_seconds_;
-    if (!overdue && (pilot_spent_ < pilot_seconds_ || pilot_cache_.passes < 2)) return;
+    if (!overdue && (pilot_spent_ < judge_until_ || pilot_cache_.passes < 2)) return;
     const double ec = pilot_cache_.efficiency();
     double best = 0.0, best_margin = 0.0;
     const rival* winner = nullptr;
@@ -373,11 +479,23 @@ class render_session {
       }
     }
     pilot_ratio_ = best > 0.0 ? ec / best : std::numeric_limits<double>::infinity();
+    // a young cache that loses is judged again, on a new window of half the share (the rivals,
+    // which do not learn, go on with their tallies): the cache gains as it learns
+    if (winner && !overdue && next_pass_ < kMaturePasses) {
+      judge_from_ = pilot_spent_;
+      judge_until_ = pilot_spent_ + 0.5 * pilot_seconds_;
+      pilot_cache_ = pilot_tally(sums_.size());
+      return;
+    }
     piloting_ = false;
+    pilot_report_ = {{"cache", ec, pilot_cache_.passes}};
+    for (const rival& r : rivals_)
+      pilot_report_.push_back({r.label, r.tally.efficiency(), r.tally.passes});
     if (winner) {  // no more records
       pilot_result_ = winner->kind;
       trace_ = winner->trace;
       uses_cache_ = false;
+      tuning_.clear();
       for (auto& b : staged_) b.clear();
     } else {
       pilot_result_ = pilot_result::cache;
@@ -387,15 +505,70 @@ class render_session {
     stats_ = path_stats();  // the image's passes' alone from here
   }
 
-  // A pilot rival: a render without the cache, and how much more efficient than the cache it
-  // must be to be chosen.
+  // The tuning window's race: once every candidate still racing has kRacePasses passes, those
+  // below kRaceDrop times the best's efficiency leave it (every pass of the window is in the
+  // image, so a poor candidate must not stay long). At the window's end, or with one left, the
+  // most efficient goes on if it beats the cache as configured by kRetunedMargin (or that one
+  // left the race). Each pass is unbiased given the cache before it and the choice changes only
+  // the passes after it: the image stays unbiased.
+  void race() {
+    double best = 0.0;
+    int racing = 0;
+    for (const auto& e : tuning_)
+      if (e.racing) {
+        if (e.tally.passes < kRacePasses) return;
+        best = std::max(best, e.tally.efficiency());
+      }
+    for (auto& e : tuning_)
+      if (e.racing && !(e.tally.efficiency() >= kRaceDrop * best)) e.racing = false;
+    for (const auto& e : tuning_) racing += e.racing ? 1 : 0;
+    if (racing > 1 && seconds_ < tune_until_) return;
+    auto score = [](const tuning_entry& e) { return e.racing ? e.tally.efficiency() : -1.0; };
+    std::size_t winner = 0;
+    for (std::size_t k = 1; k < tuning_.size(); ++k)
+      if (score(tuning_[k]) > score(tuning_[winner]) * (winner == 0 ? kRetunedMargin : 1.0))
+        winner = k;
+    for (const auto& e : tuning_)
+      tuning_report_.push_back({e.label, e.tally.efficiency(), e.tally.passes});
+    if (winner > 0) {
+      trace_ = tuning_[winner].trace;
+      resolved_ = tuning_[winner].settings;
+      retuned_ = true;
+    }
+    tuning_.clear();
+  }
+
+  // A pilot rival: a render without the cache, how much more efficient than the cache it must
+  // be to be chosen, and its settings (resolved).
   struct rival {
     trace_fn trace;
     pilot_tally tally;
     pilot_result kind;
     double margin;
+    integrator_settings settings;
+    std::string label;
+    double spent = 0.0;  // its seconds over the whole pilot (the tally's: its window's)
+  };
+  // A candidate of the tuning window: the cache with these settings, recording.
+  struct tuning_entry {
+    trace_fn trace;
+    pilot_tally tally;
+    integrator_settings settings;
+    std::string label;
+    bool racing = true;
   };
   static constexpr double kUncachedMargin = 1.5;
+  // a retuned cache reads the same cache: a margin against the noise of a few passes only
+  static constexpr double kRetunedMargin = 1.1;
+  // the tuning window, in shares of the budget: late enough for a cache that has learned, early
+  // enough for the choice to pay
+  static constexpr double kTuning[2] = {0.1, 0.25};
+  static constexpr int kRacePasses = 4;
+  static constexpr double kRaceDrop = 0.5;
+  static constexpr float kSplits[2] = {2.0f, 5.0f};  // the camera splits the pilot compares
+  // cache passes (stages at stage_spp 1) before a loss of the cache to a render without it is
+  // accepted before the cap
+  static constexpr std::uint64_t kMaturePasses = 64;
 
   const world& scene_;
   render_options opt_;
@@ -403,9 +576,9 @@ class render_session {
   std::unique_ptr<smc::radiance_cache<glm::vec3>> cache_;
   std::vector<smc::staged_recorder<glm::vec3>> staged_;
   std::size_t peak_stage_records_ = 0;
-  std::function<glm::vec3(const ray&, smc::pcg32&, path_stats&, int, std::uint64_t,
-                          const pixel_guide&)>
-      trace_;
+  trace_fn trace_;
+  // a trace of the session's strategy with other settings (resolved into the last argument)
+  std::function<trace_fn(const integrator_settings&, bool, integrator_settings*)> make_trace_;
   std::vector<rival> rivals_;  // the pilot's
   std::vector<glm::dvec3> sums_, squares_;
   std::vector<float> variance_;  // per pixel: the recent variance of one sample's channel mean
@@ -420,8 +593,14 @@ class render_session {
   double seconds_ = 0.0;          // all passes' time, the pilot's included
   bool piloting_ = false;
   double pilot_seconds_ = 0.0, pilot_spent_ = 0.0, pilot_ratio_ = 0.0;
+  double judge_from_ = 0.0, judge_until_ = 0.0;  // the pilot's window judged (its seconds)
+  double judged_seconds_ = 0.0;                  // the cache's judged seconds, every window
   pilot_tally pilot_cache_, scratch_;
   pilot_result pilot_result_ = pilot_result::none;
+  std::vector<pilot_entry> pilot_report_, tuning_report_;
+  std::vector<tuning_entry> tuning_;  // the tuning window's candidates, the configured first
+  double tune_from_ = 0.0, tune_until_ = 0.0;
+  bool retuned_ = false;
 };
 
 // Mean squared difference over pixels and channels.

@@ -133,6 +133,13 @@ inline const std::vector<setting>& settings_table() {
           "with --time and a cache: the share of the time a pilot against plain MC and the "
           "estimator without the cache takes before the most efficient goes on (0: no pilot)",
           "0"),
+      choice<bool>(
+          "tuning", [](S& s) -> bool& { return s.options.tuning; }, {{"on", true}, {"off", false}},
+          "with --time and a cache (if the pilot keeps it): a tuning window (10-25 % of the time) "
+          "races "
+          "the automatic camera split and deep estimator against the other values, all its "
+          "passes in the image, and the most efficient goes on",
+          "off"),
       [] {  // the vertex policy's uses besides the cache
         setting e;
         e.name = "policy-uses";
@@ -272,6 +279,7 @@ inline void add_options(CLI::App& app, render_settings& s) {
 // the integrator's (integrator::resolve); std::invalid_argument for a combination it refuses.
 inline render_options resolve(const world& scene, const render_settings& s) {
   render_options o = s.options;
+  o.asked = s.options.integrator;
   if (s.strategy)
     o.strategy = *s.strategy;
   else if (o.integrator.kind == estimator_kind::bdpt)
