@@ -184,9 +184,8 @@ TEST_CASE("halfspace: a render with a pilot is unbiased whichever it keeps", "[h
   check_exact(mean_of_passes(s.pass_means()), exact);
 }
 
-// The tuning window (renderer.hpp; docs/method.md, "The pilot"): its passes, of the cache as
-// configured and of the candidates, are all in the image, and the one kept goes on; the image
-// stays unbiased.
+// The tuning window (renderer.hpp; docs/method.md, "The tuning window"): its trial passes are
+// not in the image, the candidate kept goes on recording, and the image stays unbiased.
 TEST_CASE("halfspace: a render through the tuning window is unbiased", "[halfspace]") {
   const world scene = halfspace(0.8f, 1.0f);
   const double exact = chandrasekhar_h(0.8f).exit_radiance(1.0);

@@ -183,6 +183,6 @@ TEST_CASE("a record kept across a merge in which its leaf split is stale, counte
   CHECK(merge_stage(cache, late).records == 1);
 }
 
-TEST_CASE("a staged record is 72 bytes for RGB float", "[recorder]") {
-  CHECK(sizeof(staged_record<glm::vec3>) == 72);
+TEST_CASE("a staged record is 88 bytes for RGB float", "[recorder]") {
+  CHECK(sizeof(staged_record<glm::vec3>) == 88);
 }

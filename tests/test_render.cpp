@@ -737,10 +737,10 @@ TEST_CASE("the pilot keeps the more efficient of the cache and plain MC", "[rend
   CHECK(plain.spp() == 1);
 }
 
-// The tuning window (docs/method.md, "The pilot"): a timed render races the cache as configured
-// against the other camera split and the other deep estimator, the choices the settings leave
-// automatic, with every pass in the image and every candidate recording, and goes on with one
-// of them. Choices the settings make are not raced.
+// The tuning window (docs/method.md, "The tuning window"): a timed render races the cache as
+// configured against the other camera split, the other deep estimator and the efficiency
+// splitting, the choices the settings leave automatic, in trial passes outside the image, and
+// goes on (recording) with one of them. Choices the settings make are not raced.
 TEST_CASE("the tuning window races the automatic choices and keeps one", "[render]") {
   world scene;
   scene.albedo = 0.5f;
@@ -749,16 +749,18 @@ TEST_CASE("the tuning window races the automatic choices and keeps one", "[rende
   {
     render_session s(scene, o);
     const auto c = s.retuned_candidates();
-    REQUIRE(c.size() == 2);
+    REQUIRE(c.size() == 3);
     CHECK(*c[0].camera_split == 2.0f);  // the test-bed's rule gives 5
     CHECK(*c[1].deep == estimator_kind::free_flight);
+    CHECK(c[2].splitting == splitting_kind::efficiency);
     s.set_time_budget(1.0);
     std::uint64_t records = 0;
     while (s.seconds() < 1.0) {
       s.run_pass();
       if (s.tuning_report().empty()) records = s.cache().stats().records;
+      s.end_stage();
     }
-    REQUIRE(s.tuning_report().size() == 3);
+    REQUIRE(s.tuning_report().size() == 4);
     for (const auto& e : s.tuning_report()) {
       INFO(e.label << ": efficiency " << e.efficiency << ", " << e.passes << " passes");
       CHECK(e.passes >= 4);
@@ -766,7 +768,9 @@ TEST_CASE("the tuning window races the automatic choices and keeps one", "[rende
     }
     WARN("tuning: " << (s.retuned() ? "retuned" : "as configured"));
     const integrator_settings& used = s.integrator_used();
-    CHECK((!s.retuned() || *used.camera_split == 2.0f || *used.deep == estimator_kind::free_flight));
+    CHECK((!s.retuned() || *used.camera_split == 2.0f ||
+           *used.deep == estimator_kind::free_flight ||
+           used.splitting == splitting_kind::efficiency));
     CHECK(s.uses_cache());
     CHECK(s.cache().stats().records > records);  // the cache learns on after the window
     CHECK(s.spp() == int(s.pass_means().size()));
@@ -774,10 +778,11 @@ TEST_CASE("the tuning window races the automatic choices and keeps one", "[rende
   render_options fixed = o;
   fixed.integrator.camera_split = 5.0f;
   fixed.integrator.deep = estimator_kind::ray_cv;
+  fixed.integrator.splitting = splitting_kind::roulette;
   CHECK(render_session(scene, fixed).retuned_candidates().empty());
   render_options asked = fixed;  // as settings.hpp's resolve() leaves them: the request kept
   asked.asked = o.integrator;
-  CHECK(render_session(scene, asked).retuned_candidates().size() == 2);
+  CHECK(render_session(scene, asked).retuned_candidates().size() == 3);
   render_options off = o;
   off.tuning = false;
   render_session none(scene, off);

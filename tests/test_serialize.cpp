@@ -65,17 +65,42 @@ void put_f32(std::string& s, std::size_t at, float f) {
   std::memcpy(&v, &f, 4);
   put_u32(s, at, v);
 }
-// Offsets in the format (serialize.hpp, version 3): header 8 + 12, config 24 + 8 + 4 + 4 + 8
-// and the policy's 18, counters 40, counts 24 → nodes start at 150; a node is 16 bytes; a
-// leaf's header 50 (17, then the policy's 33).
+// Offsets in the format (serialize.hpp, version 4): header 8 + 12, config 24 + 8 + 4 + 4 + 8
+// and the policy's 22, counters 40, counts 24 → nodes start at 154; a node is 16 bytes; a
+// leaf's header 62 (17, then the policy's 45).
 constexpr std::size_t kPolicyConfig = 8 + 12 + 24 + 8 + 4 + 4 + 8;
-constexpr std::size_t kPolicyConfigBytes = 1 + 1 + 4 + 4 + 4 + 4;
+constexpr std::size_t kPolicyConfigBytes = 1 + 1 + 4 + 4 + 4 + 4 + 4;
 constexpr std::size_t kNodes = kPolicyConfig + kPolicyConfigBytes + 40 + 24;
 constexpr std::size_t kLeafHeaderV2 = 4 + 4 + 1 + 4 + 4;
-constexpr std::size_t kLeafPolicyBytes = 1 + 4 + 4 + 24;
+constexpr std::size_t kLeafPolicyBytes = 1 + 4 + 4 + 36;
 constexpr std::size_t kLeafHeader = kLeafHeaderV2 + kLeafPolicyBytes;
 
-// A version 3 file rewritten as an older version stored it: `keep_dir_depth` (version 2) or not
+// A version 4 file rewritten as version 3 stored it: no blend (its ε_b in the config, its
+// moments in the leaves).
+std::string version3(const std::string& v4, std::size_t nodes, std::size_t leaves) {
+  auto get_u32 = [&](std::size_t at) {
+    std::uint32_t v = 0;
+    for (int i = 0; i < 4; ++i)
+      v |= std::uint32_t(static_cast<unsigned char>(v4[at + std::size_t(i)])) << (8 * i);
+    return v;
+  };
+  const std::size_t blend = kPolicyConfig + kPolicyConfigBytes - 4;
+  std::string out = v4.substr(0, blend);
+  out += v4.substr(blend + 4, kNodes + 16 * nodes - blend - 4);
+  std::size_t at = kNodes + 16 * nodes;
+  for (std::size_t leaf = 0; leaf < leaves; ++leaf) {
+    const std::uint64_t cells = std::uint64_t(get_u32(at)) * get_u32(at + 4);
+    out += v4.substr(at, kLeafHeader - 12);  // all but the blend's three moments
+    out += v4.substr(at + kLeafHeader, std::size_t(cells) * 20);
+    at += kLeafHeader + std::size_t(cells) * 20;
+  }
+  REQUIRE(at + 8 == v4.size());
+  out += std::string(8, '\0');
+  put_u32(out, 8, 3);
+  return with_checksum(out);
+}
+
+// A version 4 file rewritten as an older version stored it: `keep_dir_depth` (version 2) or not
 // (1) the max directional depth, the residual moments with it; no vertex policy.
 std::string older_version(const std::string& v3, std::size_t nodes, std::size_t leaves,
                           bool keep_dir_depth) {
@@ -293,7 +318,7 @@ TEST_CASE("the vertex policy's settings, moments and choices round-trip", "[seri
   const glm::vec3 x(0.1f, 0.2f, 0.3f);
   // a leaf with a policy state of its own
   cache_record<glm::vec3> r{x, glm::vec3(0, 0, 1), glm::vec3(1.0f)};
-  r.policy = policy_sample{{{2.0f, 0.5f, 1.0f}, {5.0f, 0.5f, 1.0f}}};
+  r.policy = policy_sample{{{2.0f, 0.5f, 1.0f}, {5.0f, 0.5f, 1.0f}, {4.0f, 0.5f, 1.0f}}};
   for (int i = 0; i < 200; ++i) REQUIRE(cache.record<cv_order::none>(r));
   REQUIRE(cache.leaf(cache.leaf_at(x)).choice().use == vertex_use::plain);
   const std::string file = saved(cache);
@@ -303,9 +328,10 @@ TEST_CASE("the vertex policy's settings, moments and choices round-trip", "[seri
   CHECK(b.choice().use == a.choice().use);
   CHECK(b.choice().beta == a.choice().beta);
   CHECK(b.policy().count() == a.policy().count());
-  for (int s = 0; s < 2; ++s)
+  for (int s = 0; s < policy_densities; ++s)
     for (int j = 0; j < 3; ++j) CHECK(b.policy().mean(s, j) == a.policy().mean(s, j));
   CHECK(loaded.config().policy.hysteresis == cache.config().policy.hysteresis);
+  CHECK(loaded.config().policy.blend == cache.config().policy.blend);
   CHECK(loaded.config().policy.window == cache.config().policy.window);
   // corrupt policy values with a valid checksum are refused with a message
   const std::size_t leaf0 = kNodes + 16 * cache.tree().nodes().size();
@@ -324,4 +350,51 @@ TEST_CASE("the vertex policy's settings, moments and choices round-trip", "[seri
   s = file;
   put_f32(s, kPolicyConfig + 14, 0.0f);  // explore = 0
   CHECK_THROWS_WITH(load_string(with_checksum(s)), Catch::Contains("explore"));
+  s = file;
+  put_f32(s, kPolicyConfig + 18, 1.5f);  // blend = 1.5
+  CHECK_THROWS_WITH(load_string(with_checksum(s)), Catch::Contains("blend"));
+  s = file;
+  s[leaf0 + kLeafHeaderV2] = char(4);  // a use after blend
+  CHECK_THROWS_WITH(load_string(with_checksum(s)), Catch::Contains("vertex-policy"));
+  s = file;
+  put_f32(s, leaf0 + kLeafHeaderV2 + 9 + 24, std::numeric_limits<float>::infinity());  // a_blend
+  CHECK_THROWS_WITH(load_string(with_checksum(s)), Catch::Contains("vertex-policy"));
+}
+
+// Version 3 stored no blend: its moments load as the strategy mixture's (a tie the blend does
+// not win), its ε_b as the default, and a blend use is refused.
+TEST_CASE("version 3 files (no blend) still load", "[serialize]") {
+  auto cache = learned<glm::vec3>(3000);
+  const glm::vec3 x(0.1f, 0.2f, 0.3f);
+  cache_record<glm::vec3> r{x, glm::vec3(0, 0, 1), glm::vec3(1.0f)};
+  r.policy = policy_sample{{{2.0f, 0.5f, 1.0f}, {5.0f, 0.5f, 1.0f}, {1.0f, 0.0f, 1.0f}}};
+  for (int i = 0; i < 200; ++i) REQUIRE(cache.record<cv_order::none>(r));
+  REQUIRE(cache.leaf(cache.leaf_at(x)).choice().use == vertex_use::blend);
+  const std::string v4 = saved(cache);
+  const std::size_t nodes = cache.tree().nodes().size(), leaves = cache.tree().payloads().size();
+  const std::string v3 = version3(v4, nodes, leaves);
+  // the blend use itself is not in version 3
+  const std::size_t leaf = kNodes + 16 * nodes;
+  std::size_t at = leaf, v3_at = leaf;
+  const std::size_t target = std::size_t(cache.leaf_at(x));
+  for (std::size_t i = 0; i < target; ++i) {  // the leaf of x in both files
+    std::uint32_t w = 0, h = 0;
+    for (int k = 0; k < 4; ++k) {
+      w |= std::uint32_t(static_cast<unsigned char>(v4[at + std::size_t(k)])) << (8 * k);
+      h |= std::uint32_t(static_cast<unsigned char>(v4[at + 4 + std::size_t(k)])) << (8 * k);
+    }
+    at += kLeafHeader + std::size_t(w) * h * 20;
+    v3_at += kLeafHeader - 12 + std::size_t(w) * h * 20;
+  }
+  CHECK_THROWS_WITH(load_string(v3), Catch::Contains("vertex-policy"));
+  std::string fixed = v3;
+  fixed[v3_at + kLeafHeaderV2] = char(vertex_use::cache);
+  const auto loaded = load_string(with_checksum(fixed));
+  CHECK(loaded.config().policy.blend == vertex_policy_config{}.blend);
+  const auto& b = loaded.leaf(loaded.leaf_at(x));
+  CHECK(b.choice().use == vertex_use::cache);
+  for (int j = 0; j < 3; ++j)
+    CHECK(b.policy().mean(density_blend, j) == b.policy().mean(density_mixture, j));
+  CHECK(b.policy().mean(density_lobe, 0) ==
+        cache.leaf(cache.leaf_at(x)).policy().mean(density_lobe, 0));
 }

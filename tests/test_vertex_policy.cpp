@@ -33,12 +33,13 @@ glm::vec3 next3(pcg32& rng) {
   return {a, b, rng.next_float()};
 }
 
-// Moments with the given means (a, b, c per density).
-policy_moments moments_of(const float m[2][3], std::uint32_t count) {
+// Moments with the given means (a, b, c per density: the lobe, the mixture and, if given, the
+// blend; else the blend's are the mixture's, a tie the blend does not win).
+policy_moments moments_of(const float m[][3], std::uint32_t count, int rows = 2) {
   policy_moments pm;
   policy_sample s;
-  for (int i = 0; i < 2; ++i)
-    for (int j = 0; j < 3; ++j) s.term[i][j] = m[i][j];
+  for (int i = 0; i < policy_densities; ++i)
+    for (int j = 0; j < 3; ++j) s.term[i][j] = m[i < rows ? i : density_mixture][j];
   for (std::uint32_t k = 0; k < count; ++k) pm.add(s, 1u << 20);
   return pm;
 }
@@ -110,6 +111,18 @@ TEST_CASE("the policy's choice follows its moments", "[policy]") {
     CHECK(d.use == vertex_use::cache);
     CHECK(d.beta == 1.0f);
   }
+  SECTION("the blend's larger mixture weight when it is the better density") {
+    // the blend at β* = 0.9: M = 3 - 1.62 = 1.38 against the mixture's 4 and the lobe's 5
+    const float m[3][3] = {{5.0f, 0.0f, 1.0f}, {5.0f, -1.0f, 1.0f}, {3.0f, -1.8f, 2.0f}};
+    const auto c = moments_of(m, 64, 3).choose(start, cfg);
+    CHECK(c.use == vertex_use::blend);
+    CHECK(c.beta == Approx(0.9f));
+    CHECK(c.samples_cache());
+    CHECK(c.density() == density_blend);
+    cfg.blend = 0.0f;  // no blend
+    CHECK(moments_of(m, 64, 3).choose(start, cfg).use == vertex_use::cache);
+    CHECK(policy_moments::allowed({vertex_use::blend, 0.5f}, cfg).use == vertex_use::cache);
+  }
   SECTION("non-finite moments keep the current choice") {
     const float inf = std::numeric_limits<float>::infinity();
     const float m[2][3] = {{inf, 0.0f, 1.0f}, {inf, 0.0f, 1.0f}};
@@ -128,6 +141,11 @@ TEST_CASE("invalid policy settings are refused", "[policy]") {
   c.policy.hysteresis = std::numeric_limits<float>::quiet_NaN();
   CHECK_THROWS_AS(c.validate(), std::invalid_argument);
   c.policy.hysteresis = 0.1f;
+  c.policy.blend = 1.0f;
+  CHECK_THROWS_AS(c.validate(), std::invalid_argument);
+  c.policy.blend = std::numeric_limits<float>::quiet_NaN();
+  CHECK_THROWS_AS(c.validate(), std::invalid_argument);
+  c.policy.blend = 0.5f;
   c.policy.window = 0;
   CHECK_THROWS_AS(radiance_cache<glm::vec3>(c), std::invalid_argument);
 }
@@ -154,25 +172,28 @@ TEST_CASE("the reweighted moments estimate every choice's second moment", "[poli
     const inscatter_estimator<is1_cv2> est(cache, 0.2f);
     const auto d = est.distribution(x, wo, hg);
     const auto lobe = est.distribution(x, wo, hg).sample_lobe();
+    const float eps_b = 0.5f;
+    const auto blend = est.distribution(x, wo, hg).sample_with(eps_b);
     const int n = 400000;
     // the terms from mixture samples, and the direct second moments of each estimator
     const double betas[2] = {1.0, 0.4};
-    double term[2][3] = {}, term2[2][3] = {};
-    double direct[2][2] = {}, direct2[2][2] = {};  // [density][β]
+    double term[policy_densities][3] = {}, term2[policy_densities][3] = {};
+    double direct[policy_densities][2] = {}, direct2[policy_densities][2] = {};  // [density][β]
     pcg32 rng(12, 4);
     for (int i = 0; i < n; ++i) {
       const auto r = d.sample(next3(rng));
       const glm::vec3 G = d.integral(), gv = d.control(r);
       const glm::vec3 f = smc_test::field(field_kind::lobe, r.direction) * d.factor(r.direction);
       policy_sample t;
-      REQUIRE(policy_terms(f, G, gv, r.pdf, d.strategy_pdf(r), r.lobe_pdf, t));
-      for (int s = 0; s < 2; ++s)
+      REQUIRE(
+          policy_terms(f, G, gv, r.pdf, r.lobe_pdf, d.strategy_pdf(r), d.pdf_with(r, eps_b), t));
+      for (int s = 0; s < policy_densities; ++s)
         for (int j = 0; j < 3; ++j) {
           term[s][j] += double(t.term[s][j]);
           term2[s][j] += double(t.term[s][j]) * double(t.term[s][j]);
         }
-      for (int s = 0; s < 2; ++s) {
-        const auto& dist = s == 1 ? d : lobe;
+      for (int s = 0; s < policy_densities; ++s) {
+        const auto& dist = s == density_mixture ? d : s == density_blend ? blend : lobe;
         const auto q = dist.sample(next3(rng));
         const glm::dvec3 fq(smc_test::field(field_kind::lobe, q.direction) *
                             dist.factor(q.direction));
@@ -191,7 +212,7 @@ TEST_CASE("the reweighted moments estimate every choice's second moment", "[poli
       const double m = sum / count;
       return std::pair<double, double>{m, std::sqrt(std::max(sum2 / count - m * m, 0.0) / count)};
     };
-    for (int s = 0; s < 2; ++s)
+    for (int s = 0; s < policy_densities; ++s)
       for (int b = 0; b < 2; ++b) {
         // M_s(β) = a + 2βb + β²c from the means of the terms; its standard error bounded by
         // the terms' (|β| ≤ 1)
@@ -203,7 +224,7 @@ TEST_CASE("the reweighted moments estimate every choice's second moment", "[poli
         }
         const double M = m[0] + 2.0 * betas[b] * m[1] + betas[b] * betas[b] * m[2];
         const auto ds = mean_se(direct[s][b], direct2[s][b]);
-        INFO("g " << g << " density " << (s == 1 ? "mixture" : "lobe") << " beta " << betas[b]
+        INFO("g " << g << " density " << s << " (lobe, mixture, blend) beta " << betas[b]
                   << ": reweighted " << M << " +- " << se << ", direct " << ds.first << " +- "
                   << ds.second);
         CHECK(std::abs(M - ds.first) <= smc_test::z_threshold * (se + ds.second));
@@ -234,7 +255,7 @@ TEST_CASE("estimates under the policy are unbiased while it learns and switches"
       pcg32 rng(noisy ? 21 : 22, staged ? 5 : 6);
       const int n = 200000;
       smc_test::batch_stat stat(n);
-      std::uint64_t uses[3] = {0, 0, 0};
+      std::uint64_t uses[4] = {0, 0, 0, 0};
       for (int i = 0; i < n; ++i) {
         const bool aniso = i % 2 == 1;  // two lobes in the same leaves
         const glm::vec3 x =
@@ -255,10 +276,12 @@ TEST_CASE("estimates under the policy are unbiased while it learns and switches"
       }
       INFO((noisy ? "noisy" : "noise-free")
            << (staged ? ", staged" : ", immediate") << ": bias " << stat.mean() << " se "
-           << stat.standard_error() << " uses " << uses[0] << "/" << uses[1] << "/" << uses[2]);
+           << stat.standard_error() << " uses " << uses[0] << "/" << uses[1] << "/" << uses[2]
+           << "/" << uses[3]);
       CHECK(std::abs(stat.mean()) <= kBatchZ * stat.standard_error());
-      CHECK(uses[0] + uses[1] + uses[2] == std::uint64_t(n));
-      if (noisy) CHECK(uses[2] > 0);  // the noise hides what the cache knows: plain somewhere
+      CHECK(uses[0] + uses[1] + uses[2] + uses[3] == std::uint64_t(n));
+      // the noise hides what the cache knows: a use other than the strategy's somewhere
+      if (noisy) CHECK(uses[1] + uses[2] + uses[3] > 0);
     }
 }
 
@@ -304,7 +327,7 @@ TEST_CASE("a plain leaf reads nothing at most vertices, and its explorers record
   const glm::vec3 x(0.1f, 0.1f, 0.1f), wo(0.0f, 0.0f, 1.0f);
   const isotropic_phase iso;
   // terms of a harmful control variate (b > 0) and a mixture 2.5 times worse: plain
-  policy_sample t{{{2.0f, 0.5f, 1.0f}, {5.0f, 0.5f, 1.0f}}};
+  policy_sample t{{{2.0f, 0.5f, 1.0f}, {5.0f, 0.5f, 1.0f}, {5.0f, 0.5f, 1.0f}}};
   cache_record<glm::vec3> r{x, wo, glm::vec3(1.0f)};
   r.policy = t;
   REQUIRE(cache.record<is1_cv2::control_variate>(r));
@@ -336,8 +359,8 @@ TEST_CASE("MIS with the distribution's g and G is unbiased under the policy", "[
   const field_kind f = field_kind::lobe;
   const glm::dvec3 exact = smc_test::exact_integral(f, iso, wo);
   // terms that make the leaf choose β = 0.5 at the mixture, or plain
-  const policy_sample half{{{20.0f, -0.1f, 1.0f}, {2.0f, -0.5f, 1.0f}}};
-  const policy_sample harmful{{{2.0f, 0.5f, 1.0f}, {5.0f, 0.5f, 1.0f}}};
+  const policy_sample half{{{20.0f, -0.1f, 1.0f}, {2.0f, -0.5f, 1.0f}, {2.0f, -0.5f, 1.0f}}};
+  const policy_sample harmful{{{2.0f, 0.5f, 1.0f}, {5.0f, 0.5f, 1.0f}, {5.0f, 0.5f, 1.0f}}};
   for (const policy_sample* t : {&half, &harmful}) {
     radiance_cache_config cfg = policy_config();
     cfg.policy.min_count = 1;
@@ -392,18 +415,18 @@ TEST_CASE(
     policy_moments m;
     const float inf = std::numeric_limits<float>::infinity();
     const float big = std::numeric_limits<float>::max();
-    m.add(policy_sample{{{1.0f, 0.0f, 1.0f}, {1.0f, 0.0f, 1.0f}}}, 8);
-    m.add(policy_sample{{{inf, 0.0f, 1.0f}, {1.0f, 0.0f, 1.0f}}}, 8);
-    m.add(policy_sample{{{1.0f, -big, 1.0f}, {1.0f, big, 1.0f}}}, 8);
-    m.add(policy_sample{{{1.0f, big, 1.0f}, {1.0f, -big, 1.0f}}}, 8);
+    m.add(policy_sample{{{1.0f, 0.0f, 1.0f}, {1.0f, 0.0f, 1.0f}, {1.0f, 0.0f, 1.0f}}}, 8);
+    m.add(policy_sample{{{inf, 0.0f, 1.0f}, {1.0f, 0.0f, 1.0f}, {1.0f, 0.0f, 1.0f}}}, 8);
+    m.add(policy_sample{{{1.0f, -big, 1.0f}, {1.0f, big, 1.0f}, {1.0f, big, 1.0f}}}, 8);
+    m.add(policy_sample{{{1.0f, big, 1.0f}, {1.0f, -big, 1.0f}, {1.0f, -big, 1.0f}}}, 8);
     CHECK(m.count() <= 3);
-    for (int s = 0; s < 2; ++s)
+    for (int s = 0; s < policy_densities; ++s)
       for (int j = 0; j < 3; ++j) CHECK(std::isfinite(m.mean(s, j)));
     // a saturated count with the largest window stays finite
     policy_moments full;
-    const float ok[2][3] = {{1.0f, 0.0f, 1.0f}, {1.0f, 0.0f, 1.0f}};
+    const float ok[3][3] = {{1.0f, 0.0f, 1.0f}, {1.0f, 0.0f, 1.0f}, {1.0f, 0.0f, 1.0f}};
     REQUIRE(full.assign(ok, std::numeric_limits<std::uint32_t>::max()));
-    full.add(policy_sample{{{2.0f, 0.0f, 1.0f}, {2.0f, 0.0f, 1.0f}}}, 1u << 30);
+    full.add(policy_sample{{{2.0f, 0.0f, 1.0f}, {2.0f, 0.0f, 1.0f}, {2.0f, 0.0f, 1.0f}}}, 1u << 30);
     CHECK(std::isfinite(full.mean(0, 0)));
     radiance_cache_config c = policy_config();
     c.policy.window = (1u << 30) + 1u;
@@ -413,7 +436,7 @@ TEST_CASE(
     radiance_cache<glm::vec3> cache(policy_config());
     const glm::vec3 x(0.1f, 0.1f, 0.1f), wo(0.0f, 0.0f, 1.0f);
     cache_record<glm::vec3> r{x, wo, glm::vec3(1.0f)};
-    r.policy = policy_sample{{{2.0f, 0.5f, 1.0f}, {5.0f, 0.5f, 1.0f}}};
+    r.policy = policy_sample{{{2.0f, 0.5f, 1.0f}, {5.0f, 0.5f, 1.0f}, {5.0f, 0.5f, 1.0f}}};
     for (int i = 0; i < 200; ++i) REQUIRE(cache.record<is1_cv2::control_variate>(r));
     REQUIRE(cache.view(x).choice().use == vertex_use::plain);
     vertex_policy_config p = cache.config().policy;
@@ -432,7 +455,7 @@ TEST_CASE(
     radiance_cache<glm::vec3> cache(cfg);
     const glm::vec3 x(0.1f, 0.1f, 0.1f), wo(0.0f, 0.0f, 1.0f);
     cache_record<glm::vec3> r{x, wo, glm::vec3(1.0f)};
-    r.policy = policy_sample{{{2.0f, 0.5f, 1.0f}, {5.0f, 0.5f, 1.0f}}};
+    r.policy = policy_sample{{{2.0f, 0.5f, 1.0f}, {5.0f, 0.5f, 1.0f}, {5.0f, 0.5f, 1.0f}}};
     REQUIRE(cache.record<is1_cv2::control_variate>(r));
     REQUIRE(cache.view(x).choice().use == vertex_use::plain);
     const isotropic_phase iso;

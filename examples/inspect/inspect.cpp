@@ -4,7 +4,8 @@
 //   <prefix>_pdf.png    the same leaf's PDF p(ω)·4π (1 = uniform), viridis, with a colour bar;
 //   <prefix>_slice.png  the octree cut by the plane --axis = --value, coloured by leaf depth;
 //   <prefix>_policy.png the same cut coloured by each leaf's vertex policy (vertex_policy.hpp):
-//                       the cache blue, lobe sampling green, plain MC red, brighter for a larger
+//                       the cache blue, the blend (ε_b) cyan, lobe sampling green, plain MC red,
+//                       brighter for a larger
 //                       control weight β (plain: β = 0, dark red), grey while a leaf is young.
 //
 //   smc-inspect cache.smc [--point 0 0 0] [--axis z] [--value 0] [--prefix inspect] [--size 256]
@@ -177,11 +178,11 @@ int main(int argc, char** argv) {
     const float max_depth = float(std::max(1u, st.depth));
     render::image policy(size, size);
     const auto& pc = cache.config().policy;
-    std::uint64_t uses[4] = {0, 0, 0, 0};  // cache, lobe, plain, young (leaves)
+    std::uint64_t uses[5] = {0, 0, 0, 0, 0};  // cache, lobe, plain, blend, young (leaves)
     double beta_sum = 0.0;
     cache.tree().for_each_leaf([&](std::uint32_t, const smc::directional_cache<glm::vec3>& l) {
       const bool young = l.policy().count() < pc.min_count;
-      ++uses[young ? 3 : int(l.choice().use)];
+      ++uses[young ? 4 : int(l.choice().use)];
       beta_sum += double(l.choice().beta);
     });
     for (int j = 0; j < size; ++j)
@@ -198,6 +199,7 @@ int main(int argc, char** argv) {
         const glm::vec3 colour =
             l.policy().count() < pc.min_count          ? glm::vec3(0.5f)
             : l.choice().use == smc::vertex_use::cache ? glm::vec3(0.15f, 0.35f, 1.0f) * shade
+            : l.choice().use == smc::vertex_use::blend ? glm::vec3(0.1f, 0.85f, 0.9f) * shade
             : l.choice().use == smc::vertex_use::lobe_sampling ? glm::vec3(0.1f, 0.9f, 0.2f) * shade
                                                                : glm::vec3(0.45f, 0.05f, 0.05f);
         policy.at(i, j) = colour;
@@ -215,11 +217,11 @@ int main(int argc, char** argv) {
     render::write_png(policy, prefix + "_policy.png");
     const double leaves = double(st.leaves);
     std::printf(
-        "  vertex policy (%s): leaves cache %.1f%%, lobe sampling %.1f%%, plain %.1f%%, young "
-        "%.1f%%; mean beta %.3f\n",
+        "  vertex policy (%s): leaves cache %.1f%%, blend %.1f%%, lobe sampling %.1f%%, plain "
+        "%.1f%%, young %.1f%%; mean beta %.3f\n",
         pc.enabled ? "on" : "off", 100.0 * double(uses[0]) / leaves,
-        100.0 * double(uses[1]) / leaves, 100.0 * double(uses[2]) / leaves,
-        100.0 * double(uses[3]) / leaves, beta_sum / leaves);
+        100.0 * double(uses[3]) / leaves, 100.0 * double(uses[1]) / leaves,
+        100.0 * double(uses[2]) / leaves, 100.0 * double(uses[4]) / leaves, beta_sum / leaves);
     std::printf("  wrote %s_g.png, %s_pdf.png, %s_slice.png, %s_policy.png\n", prefix.c_str(),
                 prefix.c_str(), prefix.c_str(), prefix.c_str());
   } catch (const std::exception& e) {

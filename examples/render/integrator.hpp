@@ -86,7 +86,9 @@ struct integrator_settings {
   int deep_knots = 0;  // knots of the segments below the camera's (0: the same as knots;
                        // unused when deep is free flight)
   std::optional<int> ray_cv_level;
-  splitting_kind splitting = splitting_kind::roulette;
+  // ray-cv continuations; unset: the residual roulette, which a timed render's tuning window
+  // races against the efficiency splitting (renderer.hpp)
+  std::optional<splitting_kind> splitting;
   // s = camera_split·W on the camera segment: its stratified forced points share the camera
   // ray and its control variate. Unset (auto): 5 in a scene of medium alone, 2 with
   // surfaces, where every continuation costs surface vertices too (docs/results.md, "The
@@ -158,7 +160,8 @@ class integrator {
       throw std::invalid_argument("the camera split must be > 0 (unset: auto)");
     if (s.ray_cv_level && *s.ray_cv_level < 0)
       throw std::invalid_argument("the ray-cv level must be >= 0 (unset: the leaves)");
-    if (!s.deep) s.deep = auto_deep(scene, s.splitting);
+    if (!s.splitting) s.splitting = splitting_kind::roulette;
+    if (!s.deep) s.deep = auto_deep(scene, *s.splitting);
     if (*s.deep != estimator_kind::ray_cv && *s.deep != estimator_kind::free_flight)
       throw std::invalid_argument("the deep estimator must be ray-cv or free-flight");
     if (s.cache_bounces && *s.cache_bounces < 1)
@@ -171,7 +174,7 @@ class integrator {
           "cache-bounces limits free-flight vertices only (ray-march steps and ray-cv segments "
           "read the cache)");
     if (!s.cache_bounces) s.cache_bounces = auto_cache_bounces(s);
-    if (*s.deep == estimator_kind::free_flight && s.splitting == splitting_kind::efficiency)
+    if (*s.deep == estimator_kind::free_flight && *s.splitting == splitting_kind::efficiency)
       throw std::invalid_argument(
           "efficiency splitting needs ray-cv below the camera segment (its costs are counted "
           "in segments)");

@@ -166,14 +166,17 @@ int main(int argc, char** argv) {
                                                              : "kept the settings as configured");
     }
     if (session.uses_cache()) {  // the vertex policy's choices, per bounce
-      std::printf("in-scatter vertices (cache / lobe sampling / plain / no cache read):");
+      std::printf("in-scatter vertices (cache / blend / lobe sampling / plain / no cache read):");
       for (int b = 0; b < render::path_stats::bounce_rows; ++b) {
         const auto& u = st.uses[b];
-        const double n = double(u[0] + u[1] + u[2] + u[3]);
+        double n = 0.0;
+        for (auto c : u) n += double(c);
         if (!(n > 0.0)) continue;
-        std::printf("%s bounce %d%s %.0f%%/%.0f%%/%.0f%%/%.0f%%", b ? ";" : "", b,
-                    b == render::path_stats::bounce_rows - 1 ? "+" : "", 100.0 * double(u[0]) / n,
-                    100.0 * double(u[1]) / n, 100.0 * double(u[2]) / n, 100.0 * double(u[3]) / n);
+        using ps = render::path_stats;
+        std::printf("%s bounce %d%s %.0f%%/%.0f%%/%.0f%%/%.0f%%/%.0f%%", b ? ";" : "", b,
+                    b == ps::bounce_rows - 1 ? "+" : "", 100.0 * double(u[ps::use_cache]) / n,
+                    100.0 * double(u[ps::use_blend]) / n, 100.0 * double(u[ps::use_lobe]) / n,
+                    100.0 * double(u[ps::use_plain]) / n, 100.0 * double(u[ps::use_none]) / n);
       }
       std::printf("\n");
     }

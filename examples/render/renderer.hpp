@@ -130,23 +130,11 @@ class render_session {
   void run_pass() {
     if (piloting_) return pilot_pass();
     const auto start = std::chrono::steady_clock::now();
-    // in the tuning window, the candidate still racing that has had the least time so far
-    tuning_entry* t = nullptr;
-    if (!tuning_.empty() && seconds_ >= tune_from_)
-      for (auto& e : tuning_)
-        if (e.racing && (!t || e.tally.seconds < t->tally.seconds)) t = &e;
-    pass_means_.push_back(trace_pass(t ? t->trace : trace_, next_pass_++, sums_, squares_, &stats_,
-                                     true, t ? &t->tally : nullptr));
+    pass_means_.push_back(trace_pass(trace_, next_pass_++, sums_, squares_, &stats_, true));
     ++spp_;
     if (opt_.learning == learning_mode::staged && next_pass_ % opt_.stage_spp == 0) end_stage();
-    const double dt =
-        std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
-    seconds_ += dt;
-    if (t) {
-      ++t->tally.passes;
-      t->tally.seconds += dt;
-      race();
-    }
+    seconds_ += std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+    if (!tuning_.empty() && seconds_ >= tune_from_) trial_pass();
   }
 
   // Starts the pilot (render_options::pilot) and the tuning window (render_options::tuning)
@@ -158,17 +146,20 @@ class render_session {
     // global choice the settings leave to the rules made the other way
     const auto candidates = opt_.tuning ? retuned_candidates() : std::vector<integrator_settings>();
     if (candidates.empty()) return;
-    tuning_.push_back({trace_, pilot_tally(sums_.size()), resolved_, "as configured"});
+    integrator_settings configured;
+    trace_fn t0 = make_trace_(opt_.asked ? *opt_.asked : opt_.integrator, false, &configured);
+    tuning_.push_back({std::move(t0), pilot_tally(sums_.size()), configured, "as configured"});
     for (const integrator_settings& set : candidates) {
       integrator_settings used;
-      trace_fn t = make_trace_(set, true, &used);
-      std::string label = *used.camera_split != *resolved_.camera_split
+      trace_fn t = make_trace_(set, false, &used);
+      std::string label = used.splitting != resolved_.splitting ? "efficiency splitting"
+                          : *used.camera_split != *resolved_.camera_split
                               ? "camera split " + std::to_string(int(*used.camera_split))
                               : std::string(estimator_name(*used.deep)) + " below";
       tuning_.push_back({std::move(t), pilot_tally(sums_.size()), used, std::move(label)});
     }
     tune_from_ = kTuning[0] * seconds;
-    tune_until_ = kTuning[1] * seconds;
+    trial_budget_ = kTuning[1] * seconds;
   }
   // The pilot's outcome: none run yet (or none asked), the cache kept, plain MC (free flight) or
   // the render's estimator without the cache chosen.
@@ -193,12 +184,14 @@ class render_session {
   // The candidates of the tuning window (docs/method.md, "The pilot"): for each global choice
   // of the ray-cv estimator with the residual roulette that the settings leave unset, the other
   // value from the one its rule gives — the camera split (2 or 5) and the estimator below the
-  // camera segment (ray-cv or free flight with the cache on the camera segment only).
+  // camera segment (ray-cv or free flight with the cache on the camera segment only) — and,
+  // with ray-cv below, the efficiency splitting (s from the leaves' residual moments and the
+  // measured costs, roulette only below the camera segment) for the residual roulette.
   std::vector<integrator_settings> retuned_candidates() const {
     std::vector<integrator_settings> out;
     const integrator_settings& asked = opt_.asked ? *opt_.asked : opt_.integrator;
     if (!uses_cache_ || resolved_.kind != estimator_kind::ray_cv ||
-        asked.splitting != splitting_kind::roulette)
+        *resolved_.splitting != splitting_kind::roulette)
       return out;
     if (!asked.camera_split) {
       integrator_settings s = asked;
@@ -209,6 +202,11 @@ class render_session {
       integrator_settings s = asked;
       s.deep = *resolved_.deep == estimator_kind::ray_cv ? estimator_kind::free_flight
                                                          : estimator_kind::ray_cv;
+      out.push_back(s);
+    }
+    if (!asked.splitting && *resolved_.deep == estimator_kind::ray_cv) {
+      integrator_settings s = asked;
+      s.splitting = splitting_kind::efficiency;
       out.push_back(s);
     }
     return out;
@@ -293,17 +291,21 @@ class render_session {
     pilot_tally() = default;
     explicit pilot_tally(std::size_t pixels)
         : sums(pixels, glm::dvec3(0.0)), squares(pixels, glm::dvec3(0.0)) {}
-    // 1 / (mean per-pixel variance of one pass × seconds per pass); 0 without two passes
+    // 1 / (mean per-pixel variance of one pass × seconds per pass), the mean over the pixels
+    // that saw light (a trial pass traces a subset); 0 without two passes
     double efficiency() const {
       if (passes < 2 || !(seconds > 0.0)) return 0.0;
       const double n = double(passes);
       double var = 0.0;
+      std::size_t lit = 0;
       for (std::size_t i = 0; i < sums.size(); ++i) {
+        if (squares[i] == glm::dvec3(0.0)) continue;
         const glm::dvec3 m = sums[i] / n;
         const glm::dvec3 v = (squares[i] / n - m * m) * (n / (n - 1.0));
         var += (v.x + v.y + v.z) / 3.0;
+        ++lit;
       }
-      var /= double(sums.size());
+      if (lit > 0) var /= double(lit);
       return var > 0.0 ? 1.0 / (var * seconds / n) : std::numeric_limits<double>::infinity();
     }
   };
@@ -333,11 +335,12 @@ class render_session {
   }
 
   // One pass of `trace` with pass index `pass` (its random numbers and record keys) into sums
-  // and squares; its path statistics into *into; the per-pixel recent variance (the efficiency
-  // splitting's) with `guide_variance`. Returns the pass's mean over pixels and channels.
+  // and squares, of the pixels (x + 2y) % stride = 0; its path statistics into *into; the
+  // per-pixel recent variance (the efficiency splitting's) with `guide_variance`. Returns the
+  // pass's mean over pixels and channels.
   double trace_pass(const trace_fn& trace, std::uint64_t pass, std::vector<glm::dvec3>& sums,
                     std::vector<glm::dvec3>& squares, path_stats* into, bool guide_variance,
-                    pilot_tally* also = nullptr) {
+                    int stride = 1) {
     const int tiles_x = (opt_.width + opt_.tile - 1) / opt_.tile;
     const int tiles = tiles_x * ((opt_.height + opt_.tile - 1) / opt_.tile);
     std::atomic<int> next{0};
@@ -351,8 +354,8 @@ class render_session {
       guide.cost = float(work / double(stats_.paths));
       guide.continuation_cost = float((work - double(stats_.paths)) / double(stats_.vertices));
     }
-    const bool guided =
-        guide_variance && opt_.integrator.splitting == splitting_kind::efficiency && spp_ >= 8;
+    // (read by the efficiency splitting only, of the settings or of a tuning candidate)
+    const bool guided = guide_variance && spp_ >= 8;
     const double n = double(spp_ + 1);  // the image's samples after this pass
     const std::function<void(int)> work = [&](int thread) {
       // Per-path counters live on this thread's stack and are written back once: adjacent
@@ -363,6 +366,7 @@ class render_session {
         const int x0 = (t % tiles_x) * opt_.tile, y0 = (t / tiles_x) * opt_.tile;
         for (int y = y0; y < std::min(y0 + opt_.tile, opt_.height); ++y)
           for (int x = x0; x < std::min(x0 + opt_.tile, opt_.width); ++x) {
+            if ((x + 2 * y) % stride != 0) continue;  // a trial pass's subset
             const std::size_t pixel = std::size_t(y) * std::size_t(opt_.width) + std::size_t(x);
             smc::pcg32 rng(pass_seed, pixel);  // per pixel and sample: reproducible
             const ray r = camera_.generate(x, y, rng.next_float(), rng.next_float());
@@ -372,10 +376,6 @@ class render_session {
             const glm::dvec3 L(trace(r, rng, local, thread, key, g));
             sums[pixel] += L;
             squares[pixel] += L * L;
-            if (also) {
-              also->sums[pixel] += L;
-              also->squares[pixel] += L * L;
-            }
             if (guide_variance) {
               // the sample variance of recent samples (an exponential window of 64 passes)
               const double mean = (sums[pixel].x + sums[pixel].y + sums[pixel].z) / (3.0 * n);
@@ -505,13 +505,29 @@ class render_session {
     stats_ = path_stats();  // the image's passes' alone from here
   }
 
-  // The tuning window's race: once every candidate still racing has kRacePasses passes, those
-  // below kRaceDrop times the best's efficiency leave it (every pass of the window is in the
-  // image, so a poor candidate must not stay long). At the window's end, or with one left, the
-  // most efficient goes on if it beats the cache as configured by kRetunedMargin (or that one
-  // left the race). Each pass is unbiased given the cache before it and the choice changes only
-  // the passes after it: the image stays unbiased.
-  void race() {
+  // One trial pass of the tuning window (docs/method.md, "The tuning window"): the candidate
+  // still racing that has had the least time, on every kTrialStride-th pixel, reading the
+  // cache and recording nothing, into its tally (not the image). Once every candidate racing
+  // has kRacePasses passes, those below kRaceDrop times the best's efficiency leave the race.
+  // When the trials have had their share of the budget (or one is left) the most efficient
+  // goes on if it beats the cache as configured by kRetunedMargin (or that one left the race).
+  // No trial pass is in the image, so the choice cannot bias it.
+  void trial_pass() {
+    tuning_entry* t = nullptr;
+    for (auto& e : tuning_)
+      if (e.racing && (!t || e.tally.seconds < t->tally.seconds)) t = &e;
+    const auto start = std::chrono::steady_clock::now();
+    path_stats ignored;
+    // each candidate's own random numbers (bits 59-62), apart from the image's and the pilot's
+    const auto k = std::uint64_t(t - tuning_.data());
+    trace_pass(t->trace, trial_pass_++ | ((k + 8) << 59), t->tally.sums, t->tally.squares, &ignored,
+               false, kTrialStride);
+    const double dt =
+        std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+    ++t->tally.passes;
+    t->tally.seconds += dt;
+    trial_spent_ += dt;
+    seconds_ += dt;
     double best = 0.0;
     int racing = 0;
     for (const auto& e : tuning_)
@@ -522,17 +538,16 @@ class render_session {
     for (auto& e : tuning_)
       if (e.racing && !(e.tally.efficiency() >= kRaceDrop * best)) e.racing = false;
     for (const auto& e : tuning_) racing += e.racing ? 1 : 0;
-    if (racing > 1 && seconds_ < tune_until_) return;
+    if (racing > 1 && trial_spent_ < trial_budget_) return;
     auto score = [](const tuning_entry& e) { return e.racing ? e.tally.efficiency() : -1.0; };
     std::size_t winner = 0;
-    for (std::size_t k = 1; k < tuning_.size(); ++k)
-      if (score(tuning_[k]) > score(tuning_[winner]) * (winner == 0 ? kRetunedMargin : 1.0))
-        winner = k;
+    for (std::size_t j = 1; j < tuning_.size(); ++j)
+      if (score(tuning_[j]) > score(tuning_[winner]) * (winner == 0 ? kRetunedMargin : 1.0))
+        winner = j;
     for (const auto& e : tuning_)
       tuning_report_.push_back({e.label, e.tally.efficiency(), e.tally.passes});
     if (winner > 0) {
-      trace_ = tuning_[winner].trace;
-      resolved_ = tuning_[winner].settings;
+      trace_ = make_trace_(tuning_[winner].settings, true, &resolved_);
       retuned_ = true;
     }
     tuning_.clear();
@@ -549,7 +564,7 @@ class render_session {
     std::string label;
     double spent = 0.0;  // its seconds over the whole pilot (the tally's: its window's)
   };
-  // A candidate of the tuning window: the cache with these settings, recording.
+  // A candidate of the tuning window: the cache with these settings, reading it only.
   struct tuning_entry {
     trace_fn trace;
     pilot_tally tally;
@@ -562,7 +577,9 @@ class render_session {
   static constexpr double kRetunedMargin = 1.1;
   // the tuning window, in shares of the budget: late enough for a cache that has learned, early
   // enough for the choice to pay
-  static constexpr double kTuning[2] = {0.1, 0.25};
+  // the tuning window: from this share of the budget, for this share of it in trials
+  static constexpr double kTuning[2] = {0.1, 0.03};
+  static constexpr int kTrialStride = 4;  // a trial pass traces every 4th pixel
   static constexpr int kRacePasses = 4;
   static constexpr double kRaceDrop = 0.5;
   static constexpr float kSplits[2] = {2.0f, 5.0f};  // the camera splits the pilot compares
@@ -599,7 +616,8 @@ class render_session {
   pilot_result pilot_result_ = pilot_result::none;
   std::vector<pilot_entry> pilot_report_, tuning_report_;
   std::vector<tuning_entry> tuning_;  // the tuning window's candidates, the configured first
-  double tune_from_ = 0.0, tune_until_ = 0.0;
+  double tune_from_ = 0.0, trial_budget_ = 0.0, trial_spent_ = 0.0;
+  std::uint64_t trial_pass_ = 0;
   bool retuned_ = false;
 };
 

@@ -60,11 +60,15 @@ inline const std::vector<setting>& settings_table() {
           "ray-cv-level",
           [](S& s) -> std::optional<int>& { return s.options.integrator.ray_cv_level; }, 0, 12,
           false, -1, "ray-cv: the octree level G' reads (-1 or auto: the leaves)", "2"),
-      choice<splitting_kind>(
-          "splitting", [](S& s) -> splitting_kind& { return s.options.integrator.splitting; },
-          {{"roulette", splitting_kind::roulette}, {"efficiency", splitting_kind::efficiency}},
+      choice<std::optional<splitting_kind>>(
+          "splitting",
+          [](S& s) -> std::optional<splitting_kind>& { return s.options.integrator.splitting; },
+          {{"auto", std::nullopt},
+           {"roulette", splitting_kind::roulette},
+           {"efficiency", splitting_kind::efficiency}},
           "ray-cv continuations: roulette (s = W) | efficiency (EARS-style, from the "
-          "leaves' residual moments and each pixel's variance and cost)",
+          "leaves' residual moments and each pixel's variance and cost); default auto: "
+          "roulette, raced against efficiency in a timed render's tuning window",
           "efficiency"),
       auto_number<float>(
           "camera-split",
@@ -135,10 +139,9 @@ inline const std::vector<setting>& settings_table() {
           "0"),
       choice<bool>(
           "tuning", [](S& s) -> bool& { return s.options.tuning; }, {{"on", true}, {"off", false}},
-          "with --time and a cache (if the pilot keeps it): a tuning window (10-25 % of the time) "
-          "races "
-          "the automatic camera split and deep estimator against the other values, all its "
-          "passes in the image, and the most efficient goes on",
+          "with --time and a cache (if the pilot keeps it): a tuning window (from 10 % of the "
+          "time, 3 % of it in trial passes outside the image) races the automatic camera split, "
+          "deep estimator and splitting against the other values; the most efficient goes on",
           "off"),
       [] {  // the vertex policy's uses besides the cache
         setting e;
@@ -166,6 +169,11 @@ inline const std::vector<setting>& settings_table() {
         };
         return e;
       }(),
+      number<float>(
+          "policy-blend", [](S& s) -> float& { return s.options.cache.policy.blend; }, 0.0f, 0.99f,
+          "the vertex policy: the mixture weight epsilon of its blend use (the cache's mixture "
+          "with this larger epsilon; 0: no blend)",
+          "0"),
       number<float>(
           "policy-hysteresis", [](S& s) -> float& { return s.options.cache.policy.hysteresis; },
           0.0f, 100.0f, "the vertex policy: a switch must be (1 + this) times as efficient", "0.5"),

@@ -72,10 +72,10 @@ struct path_stats {
   std::uint64_t segments = 0;  // ray-cv: segments estimated (camera rays included)
   float max_weight = 0.0f;     // largest Φ/p seen (the importance weight vs. the phase function)
   // in-scatter vertices by scattering events before them (the last row: that many or more) and
-  // by what they did: the vertex policy's cache, lobe sampling, plain (smc::vertex_use), and
-  // plain MC where the settings read no cache
+  // by what they did: the vertex policy's cache, lobe sampling, plain, blend (smc::vertex_use),
+  // and plain MC where the settings read no cache
   static constexpr int bounce_rows = 4;
-  enum use_column { use_cache, use_lobe, use_plain, use_none, use_columns };
+  enum use_column { use_cache, use_lobe, use_plain, use_blend, use_none, use_columns };
   std::uint64_t uses[bounce_rows][use_columns] = {};
   void merge(const path_stats& o) {
     paths += o.paths;
@@ -92,6 +92,7 @@ struct path_stats {
     const int col = s.use == smc::vertex_use::plain           ? use_plain
                     : !s.reads_cache()                        ? use_none
                     : s.use == smc::vertex_use::lobe_sampling ? use_lobe
+                    : s.use == smc::vertex_use::blend         ? use_blend
                                                               : use_cache;
     ++uses[row < 0 ? 0 : row][col];
   }

@@ -39,6 +39,7 @@
 #include "smc/strategy.hpp"
 #include "smc/vertex_distribution.hpp"
 
+#include <algorithm>
 #include <cassert>
 #include <cstdint>
 #include <optional>
@@ -78,7 +79,7 @@ cache_record<Spectrum> record_of(const Sample& s, const Spectrum& L, const Spect
     if (s.policy) {
       policy_sample t;
       if (policy_terms(Spectrum(scale(L, s.factor)), s.policy->G, s.policy->g, s.pdf,
-                       s.policy->mixture_pdf, s.policy->lobe_pdf, t))
+                       s.policy->lobe_pdf, s.policy->mixture_pdf, s.policy->blend_pdf, t))
         r.policy = t;
     }
   }
@@ -118,6 +119,7 @@ struct vertex_policy_state {
   Spectrum G, g;
   float mixture_pdf;  // the strategy's mixture
   float lobe_pdf;     // the lobe alone
+  float blend_pdf;    // the blend's mixture (vertex_policy_config::blend)
 };
 
 // One vertex estimate's state after begin(): everything finish() needs.
@@ -302,17 +304,17 @@ class inscatter_estimator
     const Spectrum cached = d.cached_radiance_at(r.st);
     const Spectrum g = d.unweighted_control(r, cached);
     const float beta = d.control_weight();
-    return {
-        x,
-        d.wo(),
-        r.direction,
-        r.pdf,
-        d.factor(r.direction),
-        scale(d.unweighted_integral(), beta),
-        scale(g, beta),
-        record_hint<Spectrum>{l.node(), l.shape(), r.cell, cached},
-        vertex_policy_state<Spectrum>{d.unweighted_integral(), g, d.strategy_pdf(r), r.lobe_pdf},
-        use};
+    return {x,
+            d.wo(),
+            r.direction,
+            r.pdf,
+            d.factor(r.direction),
+            scale(d.unweighted_integral(), beta),
+            scale(g, beta),
+            record_hint<Spectrum>{l.node(), l.shape(), r.cell, cached},
+            vertex_policy_state<Spectrum>{d.unweighted_integral(), g, d.strategy_pdf(r), r.lobe_pdf,
+                                          d.pdf_with(r, blend_defensive(d))},
+            use};
   }
 
   // G + (f - g)/p with f = L·Φ for the traced L (finish = record + value).
@@ -331,10 +333,19 @@ class inscatter_estimator
   Distribution follow_policy(const leaf_view<Spectrum>& l, Distribution d) const {
     if (!follows_policy()) return d;
     const vertex_choice& c = l.choice();
-    if (!c.samples_cache()) d.sample_lobe();
+    if (!c.samples_cache())
+      d.sample_lobe();
+    else if (c.use == vertex_use::blend)
+      d.sample_with(blend_defensive(d));
     d.weight_control(c.use == vertex_use::plain ? 0.0f : c.beta);
     d.set_use(c.use);
     return d;
+  }
+
+  // ε_b of the blend for a distribution: at least its strategy's ε
+  template <typename Distribution>
+  float blend_defensive(const Distribution& d) const {
+    return std::max(d.strategy_defensive(), cache_.policy().blend);
   }
 
   cache_query<Spectrum> cache_;

@@ -2,20 +2,21 @@
 // trusts nothing (warm starts, reuse across frames, inspection).
 //
 // Layout (all integers and floats little-endian, IEEE-754):
-//   magic "SMCCACHE" | u32 version (3) | u32 channels | u32 scalar bytes (4 or 8)
+//   magic "SMCCACHE" | u32 version (4) | u32 channels | u32 scalar bytes (4 or 8)
 //   config: f32 × 6 bounds, f64 threshold, u32 max depth, u32 max directional depth,
 //           u64 memory budget,
 //           policy: u8 enabled, u8 flags (1 learn β, 2 lobe sampling, 4 plain), u32 min count,
-//           u32 window, f32 hysteresis, f32 explore
+//           u32 window, f32 hysteresis, f32 explore, f32 blend
 //   counters: u64 records, splits, refused depth, refused budget, rejected
 //   u64 nodes | u64 leaves | u64 cells
 //   nodes × {u32 first child, u32 payload, u32 parent, u32 depth}
 //   leaves × {u32 W, u32 H, u8 uniform, f32 residual moment, u32 its count,
-//             u8 vertex use, f32 β, u32 policy count, f32 × 6 policy moments,
+//             u8 vertex use, f32 β, u32 policy count, f32 × 9 policy moments (3 densities),
 //             cells × {scalar c[channels], scalar q, u32 C}}
 //   u64 FNV-1a checksum of every byte before it
-// Version 2 files (no vertex policy: the defaults, fresh leaves) and version 1 files (no
-// directional depth: 12, the coupled split; no residual moments) still load.
+// Version 3 files (no blend: ε_b the default, its moments the strategy mixture's), version 2
+// files (no vertex policy: the defaults, fresh leaves) and version 1 files (no directional
+// depth: 12, the coupled split; no residual moments) still load.
 // load() reads at most `memory_limit` bytes, checks every count against the bytes that remain
 // before allocating, then the checksum, the tree structure (octree::from_parts), the values
 // and the leaf resolutions (radiance_cache's validating constructor). Any violation throws
@@ -45,7 +46,7 @@ struct serialize_error : std::runtime_error {
 namespace detail {
 
 inline constexpr char cache_magic[8] = {'S', 'M', 'C', 'C', 'A', 'C', 'H', 'E'};
-inline constexpr std::uint32_t cache_version = 3;
+inline constexpr std::uint32_t cache_version = 4;
 
 inline std::uint64_t fnv1a(const unsigned char* p, std::size_t n) {
   std::uint64_t h = 0xcbf29ce484222325ULL;
@@ -131,6 +132,7 @@ void save(const radiance_cache<Spectrum>& cache, std::ostream& out) {
   w.put(std::uint32_t(pc.window));
   w.put(float(pc.hysteresis));
   w.put(float(pc.explore));
+  w.put(float(pc.blend));
   const auto c = cache.state_counters();
   for (std::uint64_t v : {c.records, c.splits, c.refused_depth, c.refused_budget, c.rejected})
     w.put(v);
@@ -156,7 +158,7 @@ void save(const radiance_cache<Spectrum>& cache, std::ostream& out) {
     w.put(std::uint8_t(l.choice().use));
     w.put(float(l.choice().beta));
     w.put(std::uint32_t(l.policy().count()));
-    for (int s = 0; s < 2; ++s)
+    for (int s = 0; s < policy_densities; ++s)
       for (int j = 0; j < 3; ++j) w.put(float(l.policy().mean(s, j)));
     for (std::uint32_t k = 0; k < l.cells(); ++k) {
       for (int ch = 0; ch < traits::channels; ++ch)
@@ -229,6 +231,7 @@ radiance_cache<Spectrum> load(std::istream& in, std::size_t memory_limit = std::
     cfg.policy.window = r.get<std::uint32_t>();
     cfg.policy.hysteresis = r.get<float>();
     cfg.policy.explore = r.get<float>();
+    if (version >= 4) cfg.policy.blend = r.get<float>();
   }
   try {
     cfg.validate();
@@ -245,7 +248,10 @@ radiance_cache<Spectrum> load(std::istream& in, std::size_t memory_limit = std::
              cells = r.get<std::uint64_t>();
   // sizes against the bytes that remain, before any allocation
   const std::uint64_t cell_bytes = std::uint64_t(traits::channels + 1) * sizeof(scalar) + 4;
-  const std::uint64_t leaf_bytes = version >= 3 ? 50 : (version >= 2 ? 17 : 9);  // leaf header
+  const std::uint64_t leaf_bytes =  // leaf header
+      version >= 4   ? 62
+      : version >= 3 ? 50
+                     : (version >= 2 ? 17 : 9);
   if (node_count == 0 || node_count > r.remaining() / 16 ||
       leaf_count > r.remaining() / leaf_bytes || leaf_count > node_count ||
       cells > r.remaining() / cell_bytes)
@@ -277,10 +283,14 @@ radiance_cache<Spectrum> load(std::istream& in, std::size_t memory_limit = std::
       const auto use = r.get<std::uint8_t>();
       choice.beta = r.get<float>();
       const auto count = r.get<std::uint32_t>();
-      float m[2][3];
-      for (auto& row : m)
-        for (float& v : row) v = r.get<float>();
-      if (use > std::uint8_t(vertex_use::plain) || !(choice.beta >= 0.0f && choice.beta <= 1.0f))
+      float m[policy_densities][3];
+      const int stored = version >= 4 ? policy_densities : density_blend;
+      for (int d = 0; d < stored; ++d)
+        for (float& v : m[d]) v = r.get<float>();
+      for (int d = stored; d < policy_densities; ++d)  // as the strategy's: a tie, not chosen
+        for (int j = 0; j < 3; ++j) m[d][j] = m[density_mixture][j];
+      const auto last = version >= 4 ? vertex_use::blend : vertex_use::plain;
+      if (use > std::uint8_t(last) || !(choice.beta >= 0.0f && choice.beta <= 1.0f))
         throw serialize_error("smc::load: a leaf's vertex-policy choice is invalid");
       choice.use = vertex_use(use);
       if (!policy.assign(m, count))

@@ -172,16 +172,25 @@ class vertex_distribution {
   vertex_form form() const { return form_; }
   // ε of the mixture (1: the lobe alone).
   float defensive() const { return eps_; }
-  // The vertex policy's lobe sampling (vertex_policy.hpp): from now on ω is drawn from the lobe
-  // alone (ε = 1), and strategy_pdf() still gives the strategy's mixture density.
-  vertex_distribution& sample_lobe() {
-    mix_eps_ = eps_;
-    eps_ = 1.0f;
+  // The vertex policy's mixture weight (vertex_policy.hpp): from now on ω is drawn with ε = eps
+  // (1: the lobe alone, lobe sampling; ε_b: the blend), and strategy_pdf() still gives the
+  // strategy's mixture density.
+  vertex_distribution& sample_with(float eps) {
+    assert(eps > 0.0f && eps <= 1.0f);
+    if (mix_eps_ < 0.0f) mix_eps_ = eps_;
+    eps_ = eps;
     return *this;
   }
-  // The strategy's mixture density at a sample (its pdf unless sample_lobe() was called).
+  vertex_distribution& sample_lobe() { return sample_with(1.0f); }
+  // ε of the strategy's mixture (defensive() unless sample_with() was called).
+  float strategy_defensive() const { return mix_eps_ < 0.0f ? eps_ : mix_eps_; }
+  // The strategy's mixture density at a sample (its pdf unless sample_with() was called).
   float strategy_pdf(const sample_result& s) const {
     return mix_eps_ < 0.0f ? s.pdf : mixture(s.cell, s.lobe_pdf, mix_eps_);
+  }
+  // The mixture density with weight eps at a sample.
+  float pdf_with(const sample_result& s, float eps) const {
+    return mixture(s.cell, s.lobe_pdf, eps);
   }
   // true: p_cache is the product q_k·Φ_k
   bool product() const { return form_ == vertex_form::product && eps_ < 1.0f; }

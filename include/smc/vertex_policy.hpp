@@ -9,11 +9,13 @@
 //   E_s[(Y - G)²] = a_s + 2β·b_s + β²·c_s,  with x = f/p_s - G and h = G - g/p_s:
 //   a_s = E_s[x²],  b_s = E_s[x·h],  c_s = E_s[h²],
 // which is the variance plus E[(μ - G)²], the same for every choice (μ the exact value: every
-// choice is unbiased). One leaf estimates all three for both candidate densities (s = 1: the
-// strategy's mixture, s = 0: the lobe alone) from the samples it actually draws, by importance
-// reweighting with p_s/p (bounded by 1/ε for the lobe). The choice minimises that moment times
-// the cost, with β* = -b_s/c_s clamped into [0, 1]:
+// choice is unbiased). One leaf estimates all three for each candidate density (s = 0: the
+// lobe alone, s = 1: the strategy's mixture (1 - ε)·p_cache + ε·p_lobe, s = 2: the same with
+// the larger ε_b = `blend`) from the samples it actually draws, by importance reweighting with
+// p_s/p (bounded by 1/ε for the lobe). The choice minimises that moment, with β* = -b_s/c_s
+// clamped into [0, 1]; the mixture weight is thereby learned among ε, ε_b and 1:
 //   cache:          the strategy's density, β*;
+//   blend:          the mixture with ε_b, β*;
 //   lobe_sampling:  the lobe's density (is0), β*;
 //   plain:          the lobe's density, β = 0, and only a share `explore` of the vertices reads
 //                   the leaf and records (the rest cost what plain MC costs).
@@ -33,18 +35,30 @@
 
 namespace smc {
 
-enum class vertex_use : std::uint8_t { cache, lobe_sampling, plain };
+// (blend last: the values of the earlier uses are stored in saved caches)
+enum class vertex_use : std::uint8_t { cache, lobe_sampling, plain, blend };
 
 inline const char* vertex_use_name(vertex_use u) {
-  return u == vertex_use::cache ? "cache" : u == vertex_use::plain ? "plain" : "lobe-sampling";
+  return u == vertex_use::cache   ? "cache"
+         : u == vertex_use::plain ? "plain"
+         : u == vertex_use::blend ? "blend"
+                                  : "lobe-sampling";
 }
+
+// The candidate densities (policy_sample's first index).
+enum policy_density : int { density_lobe, density_mixture, density_blend, policy_densities };
 
 // What one leaf's vertices do in a stage.
 struct vertex_choice {
   vertex_use use = vertex_use::cache;
   float beta = 1.0f;  // the control variate's coefficient β ∈ [0, 1]
-  // true: the strategy's mixture density; false: the lobe's
-  bool samples_cache() const { return use == vertex_use::cache; }
+  // true: a mixture with the cache (ε or ε_b); false: the lobe alone
+  bool samples_cache() const { return use == vertex_use::cache || use == vertex_use::blend; }
+  int density() const {
+    return use == vertex_use::cache   ? density_mixture
+           : use == vertex_use::blend ? density_blend
+                                      : density_lobe;
+  }
 };
 
 struct vertex_policy_config {
@@ -60,6 +74,8 @@ struct vertex_policy_config {
   bool learn_beta = true;     // false: β stays 1 (the choice is among the uses only)
   bool lobe_sampling = true;  // the uses it may choose besides `cache`
   bool plain = true;
+  // ε_b of the `blend` use's mixture (at least the strategy's ε); 0: no blend
+  float blend = 0.5f;
 
   void validate() const {
     std::ostringstream err;
@@ -67,29 +83,30 @@ struct vertex_policy_config {
       err << "hysteresis must be finite and >= 0; ";
     if (!(explore > 0.0f && explore <= 1.0f)) err << "explore must be in (0, 1]; ";
     if (window < 1 || window > (1u << 30)) err << "window must be in [1, 2^30]; ";
+    if (!(blend >= 0.0f && blend < 1.0f)) err << "blend must be in [0, 1); ";
     const std::string msg = err.str();
     if (!msg.empty()) throw std::invalid_argument("smc::vertex_policy_config: " + msg);
   }
 };
 
-// One estimate's terms: for each candidate density s (1: mixture, 0: lobe), the reweighted
+// One estimate's terms: for each candidate density s (policy_density), the reweighted
 // (a_s, b_s, c_s) of its sample, means over channels. NaN a_0: none (a record without terms).
 struct policy_sample {
-  float term[2][3];
+  float term[policy_densities][3];
   bool valid() const { return term[0][0] == term[0][0]; }
 };
 
 // The terms of one vertex estimate. f = Φ·L, G and g unscaled by β, p the density it was
-// drawn with, p_mix and p_lobe the candidates' densities at its direction. A non-finite term
-// returns false (nothing to learn from).
+// drawn with, p_lobe, p_mix and p_blend the candidates' densities at its direction. A
+// non-finite term returns false (nothing to learn from).
 template <typename Spectrum>
-bool policy_terms(const Spectrum& f, const Spectrum& G, const Spectrum& g, float p, float p_mix,
-                  float p_lobe, policy_sample& out) {
+bool policy_terms(const Spectrum& f, const Spectrum& G, const Spectrum& g, float p, float p_lobe,
+                  float p_mix, float p_blend, policy_sample& out) {
   using traits = spectrum_traits<Spectrum>;
   constexpr int n = channels_of<Spectrum>;
-  const double dens[2] = {double(p_lobe), double(p_mix)};  // s = 0, 1
+  const double dens[policy_densities] = {double(p_lobe), double(p_mix), double(p_blend)};
   bool finite = true;
-  for (int s = 0; s < 2; ++s) {
+  for (int s = 0; s < policy_densities; ++s) {
     const double ps = dens[s];
     double a = 0.0, b = 0.0, cc = 0.0;
     if (ps > 0.0 && p > 0.0f) {
@@ -124,26 +141,26 @@ class policy_moments {
   void add(const policy_sample& s, std::uint32_t window) {
     const std::uint32_t n = count_ < window ? count_ : window;
     const float k = 1.0f / (float(n) + 1.0f);
-    float next[2][3];
-    for (int i = 0; i < 2; ++i)
+    float next[policy_densities][3];
+    for (int i = 0; i < policy_densities; ++i)
       for (int j = 0; j < 3; ++j) {
         next[i][j] = m_[i][j] + (s.term[i][j] - m_[i][j]) * k;
         if (!std::isfinite(next[i][j])) return;
       }
-    for (int i = 0; i < 2; ++i)
+    for (int i = 0; i < policy_densities; ++i)
       for (int j = 0; j < 3; ++j) m_[i][j] = next[i][j];
     if (count_ != std::numeric_limits<std::uint32_t>::max()) ++count_;
   }
   // The running mean of term j (0: a, 1: b, 2: c) of density s.
   float mean(int s, int j) const { return m_[s][j]; }
   // Stored means (a saved cache): false, and unchanged, unless they are finite with a, c ≥ 0.
-  bool assign(const float m[2][3], std::uint32_t count) {
-    for (int s = 0; s < 2; ++s) {
+  bool assign(const float m[policy_densities][3], std::uint32_t count) {
+    for (int s = 0; s < policy_densities; ++s) {
       if (!(m[s][0] >= 0.0f) || !(m[s][2] >= 0.0f)) return false;
       for (int j = 0; j < 3; ++j)
         if (!std::isfinite(m[s][j])) return false;
     }
-    for (int s = 0; s < 2; ++s)
+    for (int s = 0; s < policy_densities; ++s)
       for (int j = 0; j < 3; ++j) m_[s][j] = m[s][j];
     count_ = count;
     return true;
@@ -151,7 +168,7 @@ class policy_moments {
   // Old estimates keep weight 1/d (a split: the children start from their parent's means).
   void divide_count(std::uint32_t d) { count_ /= d > 0 ? d : 1; }
 
-  // The second moment about G under density s (1: mixture, 0: lobe) at control weight β.
+  // The second moment about G under density s (policy_density) at control weight β.
   double second_moment(int s, double beta) const {
     return double(m_[s][0]) + 2.0 * beta * double(m_[s][1]) + beta * beta * double(m_[s][2]);
   }
@@ -164,40 +181,42 @@ class policy_moments {
   }
   // The second moment about G of a choice (its variance + the common E[(μ - G)²]).
   double moment(const vertex_choice& c) const {
-    const double m =
-        second_moment(c.samples_cache() ? 1 : 0, c.use == vertex_use::plain ? 0.0 : double(c.beta));
+    const double m = second_moment(c.density(), c.use == vertex_use::plain ? 0.0 : double(c.beta));
     return m > 0.0 ? m : 0.0;  // rounding can put it below 0
   }
   // A choice these settings allow (a stored one: the uses switched off become the cache,
   // β = 1 unless learned).
   static vertex_choice allowed(vertex_choice c, const vertex_policy_config& cfg) {
     if ((c.use == vertex_use::plain && !cfg.plain) ||
-        (c.use == vertex_use::lobe_sampling && !cfg.lobe_sampling))
+        (c.use == vertex_use::lobe_sampling && !cfg.lobe_sampling) ||
+        (c.use == vertex_use::blend && !(cfg.blend > 0.0f)))
       c.use = vertex_use::cache;
     if (!cfg.learn_beta) c.beta = 1.0f;
     if (c.use == vertex_use::plain) c.beta = 0.0f;
     return c;
   }
   // The choice for the next stage, given this one's: the least moment, a tie going to the
-  // cheaper use (plain, then lobe sampling); the current use is kept unless the best is
-  // (1 + hysteresis) times lower.
+  // cheaper use (plain, then lobe sampling, then the strategy's ε); the current use is kept
+  // unless the best is (1 + hysteresis) times lower.
   vertex_choice choose(const vertex_choice& current, const vertex_policy_config& cfg) const {
     if (!cfg.enabled) return {};
     if (count_ < cfg.min_count) return current;
-    const vertex_choice options[3] = {
-        {vertex_use::plain, 0.0f},
-        {vertex_use::lobe_sampling, cfg.learn_beta ? float(best_beta(0)) : 1.0f},
-        {vertex_use::cache, cfg.learn_beta ? float(best_beta(1)) : 1.0f}};
-    const bool allowed[3] = {cfg.plain, cfg.lobe_sampling, true};
+    auto beta = [&](int s) { return cfg.learn_beta ? float(best_beta(s)) : 1.0f; };
+    constexpr int n = 4;
+    const vertex_choice options[n] = {{vertex_use::plain, 0.0f},
+                                      {vertex_use::lobe_sampling, beta(density_lobe)},
+                                      {vertex_use::cache, beta(density_mixture)},
+                                      {vertex_use::blend, beta(density_blend)}};
+    const bool allowed[n] = {cfg.plain, cfg.lobe_sampling, true, cfg.blend > 0.0f};
     int best = 2;  // the cache is always allowed
     double least = std::numeric_limits<double>::infinity();
-    for (int i = 0; i < 3; ++i)  // strictly less: a tie stays with the cheaper
+    for (int i = 0; i < n; ++i)  // strictly less: a tie stays with the cheaper
       if (allowed[i] && moment(options[i]) < least) {
         best = i;
         least = moment(options[i]);
       }
     if (!std::isfinite(least)) return current;
-    for (int i = 0; i < 3; ++i)
+    for (int i = 0; i < n; ++i)
       if (allowed[i] && options[i].use == current.use &&
           !(least * (1.0 + double(cfg.hysteresis)) < moment(options[i])))
         return options[i];
@@ -205,7 +224,7 @@ class policy_moments {
   }
 
  private:
-  float m_[2][3] = {{0.0f, 0.0f, 0.0f}, {0.0f, 0.0f, 0.0f}};
+  float m_[policy_densities][3] = {};
   std::uint32_t count_ = 0;
 };
 

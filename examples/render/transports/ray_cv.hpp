@@ -44,7 +44,7 @@ glm::vec3 integrator<Strategy>::ray_cv(const ray& r, const extent& e, path_conte
     return est.begin(r.o, r.d, e.t0, p.data(), std::uint32_t(p.size()), policy, u, phase_, table);
   };
   // efficiency: EARS below the camera segment; on it too unless camera_split fixes it
-  const bool efficient = settings_.splitting == splitting_kind::efficiency &&
+  const bool efficient = *settings_.splitting == splitting_kind::efficiency &&
                          ctx.guide.variance > 0.0f &&
                          !(bounce == 0 && *settings_.camera_split != 1.0f);
   // s = camera_split·W on the camera segment; below it roulette on the residual (s = W)
