@@ -140,7 +140,8 @@ class render_session {
   // Starts the pilot (render_options::pilot) and the tuning window (render_options::tuning)
   // for a render of this many seconds: a strategy with a cache only, before the first pass.
   void set_time_budget(double seconds) {
-    if (!uses_cache_ || next_pass_ > 0 || !(seconds > 0.0)) return;
+    if (!uses_cache_ || next_pass_ > 0 || budgeted_ || !(seconds > 0.0)) return;
+    budgeted_ = true;
     if (opt_.pilot > 0.0) start_pilot(opt_.pilot * seconds);
     // the tuning window, if the cache is kept: the cache as configured against itself with each
     // global choice the settings leave to the rules made the other way
@@ -354,8 +355,9 @@ class render_session {
       guide.cost = float(work / double(stats_.paths));
       guide.continuation_cost = float((work - double(stats_.paths)) / double(stats_.vertices));
     }
-    // (read by the efficiency splitting only, of the settings or of a tuning candidate)
-    const bool guided = guide_variance && spp_ >= 8;
+    // (read by the efficiency splitting only, of the settings or of a tuning candidate; a
+    // trial pass reads the image's variance and does not update it)
+    const bool guided = spp_ >= 8;
     const double n = double(spp_ + 1);  // the image's samples after this pass
     const std::function<void(int)> work = [&](int thread) {
       // Per-path counters live on this thread's stack and are written back once: adjacent
@@ -508,7 +510,8 @@ class render_session {
   // One trial pass of the tuning window (docs/method.md, "The tuning window"): the candidate
   // still racing that has had the least time, on every kTrialStride-th pixel, reading the
   // cache and recording nothing, into its tally (not the image). Once every candidate racing
-  // has kRacePasses passes, those below kRaceDrop times the best's efficiency leave the race.
+  // has kRacePasses passes, those below kRaceDrop times the best's efficiency leave the race
+  // (all but the cache as configured, which the others are measured against).
   // When the trials have had their share of the budget (or one is left) the most efficient
   // goes on if it beats the cache as configured by kRetunedMargin (or that one left the race).
   // No trial pass is in the image, so the choice cannot bias it.
@@ -535,8 +538,9 @@ class render_session {
         if (e.tally.passes < kRacePasses) return;
         best = std::max(best, e.tally.efficiency());
       }
-    for (auto& e : tuning_)
-      if (e.racing && !(e.tally.efficiency() >= kRaceDrop * best)) e.racing = false;
+    for (auto& e : tuning_)  // the configured stays: the others are measured against it
+      if (&e != &tuning_[0] && e.racing && !(e.tally.efficiency() >= kRaceDrop * best))
+        e.racing = false;
     for (const auto& e : tuning_) racing += e.racing ? 1 : 0;
     if (racing > 1 && trial_spent_ < trial_budget_) return;
     auto score = [](const tuning_entry& e) { return e.racing ? e.tally.efficiency() : -1.0; };
@@ -580,8 +584,8 @@ class render_session {
   // the tuning window: from this share of the budget, for this share of it in trials
   static constexpr double kTuning[2] = {0.1, 0.03};
   static constexpr int kTrialStride = 4;  // a trial pass traces every 4th pixel
-  static constexpr int kRacePasses = 4;
-  static constexpr double kRaceDrop = 0.5;
+  static constexpr int kRacePasses = 8;
+  static constexpr double kRaceDrop = 0.4;
   static constexpr float kSplits[2] = {2.0f, 5.0f};  // the camera splits the pilot compares
   // cache passes (stages at stage_spp 1) before a loss of the cache to a render without it is
   // accepted before the cap
@@ -619,6 +623,7 @@ class render_session {
   double tune_from_ = 0.0, trial_budget_ = 0.0, trial_spent_ = 0.0;
   std::uint64_t trial_pass_ = 0;
   bool retuned_ = false;
+  bool budgeted_ = false;  // set_time_budget has been called
 };
 
 // Mean squared difference over pixels and channels.
