@@ -76,8 +76,9 @@ constexpr std::size_t kLeafPolicyBytes = 1 + 4 + 4 + 36;
 constexpr std::size_t kLeafHeader = kLeafHeaderV2 + kLeafPolicyBytes;
 
 // A version 4 file rewritten as version 3 stored it: no blend (its ε_b in the config, its
-// moments in the leaves).
-std::string version3(const std::string& v4, std::size_t nodes, std::size_t leaves) {
+// moments in the leaves); `uses_to_cache`: a leaf's blend use written as the cache.
+std::string version3(const std::string& v4, std::size_t nodes, std::size_t leaves,
+                     bool uses_to_cache) {
   auto get_u32 = [&](std::size_t at) {
     std::uint32_t v = 0;
     for (int i = 0; i < 4; ++i)
@@ -91,6 +92,8 @@ std::string version3(const std::string& v4, std::size_t nodes, std::size_t leave
   for (std::size_t leaf = 0; leaf < leaves; ++leaf) {
     const std::uint64_t cells = std::uint64_t(get_u32(at)) * get_u32(at + 4);
     out += v4.substr(at, kLeafHeader - 12);  // all but the blend's three moments
+    char& use = out[out.size() - (kLeafHeader - 12) + kLeafHeaderV2];
+    if (uses_to_cache && use == char(vertex_use::blend)) use = char(vertex_use::cache);
     out += v4.substr(at + kLeafHeader, std::size_t(cells) * 20);
     at += kLeafHeader + std::size_t(cells) * 20;
   }
@@ -372,24 +375,10 @@ TEST_CASE("version 3 files (no blend) still load", "[serialize]") {
   REQUIRE(cache.leaf(cache.leaf_at(x)).choice().use == vertex_use::blend);
   const std::string v4 = saved(cache);
   const std::size_t nodes = cache.tree().nodes().size(), leaves = cache.tree().payloads().size();
-  const std::string v3 = version3(v4, nodes, leaves);
   // the blend use itself is not in version 3
-  const std::size_t leaf = kNodes + 16 * nodes;
-  std::size_t at = leaf, v3_at = leaf;
-  const std::size_t target = std::size_t(cache.leaf_at(x));
-  for (std::size_t i = 0; i < target; ++i) {  // the leaf of x in both files
-    std::uint32_t w = 0, h = 0;
-    for (int k = 0; k < 4; ++k) {
-      w |= std::uint32_t(static_cast<unsigned char>(v4[at + std::size_t(k)])) << (8 * k);
-      h |= std::uint32_t(static_cast<unsigned char>(v4[at + 4 + std::size_t(k)])) << (8 * k);
-    }
-    at += kLeafHeader + std::size_t(w) * h * 20;
-    v3_at += kLeafHeader - 12 + std::size_t(w) * h * 20;
-  }
-  CHECK_THROWS_WITH(load_string(v3), Catch::Contains("vertex-policy"));
-  std::string fixed = v3;
-  fixed[v3_at + kLeafHeaderV2] = char(vertex_use::cache);
-  const auto loaded = load_string(with_checksum(fixed));
+  CHECK_THROWS_WITH(load_string(version3(v4, nodes, leaves, false)),
+                    Catch::Contains("vertex-policy"));
+  const auto loaded = load_string(version3(v4, nodes, leaves, true));
   CHECK(loaded.config().policy.blend == vertex_policy_config{}.blend);
   const auto& b = loaded.leaf(loaded.leaf_at(x));
   CHECK(b.choice().use == vertex_use::cache);

@@ -148,11 +148,11 @@ class render_session {
     const auto candidates = opt_.tuning ? retuned_candidates() : std::vector<integrator_settings>();
     if (candidates.empty()) return;
     integrator_settings configured;
-    trace_fn t0 = make_trace_(opt_.asked ? *opt_.asked : opt_.integrator, false, &configured);
+    trace_fn t0 = make_trace_(opt_.asked ? *opt_.asked : opt_.integrator, true, &configured);
     tuning_.push_back({std::move(t0), pilot_tally(sums_.size()), configured, "as configured"});
     for (const integrator_settings& set : candidates) {
       integrator_settings used;
-      trace_fn t = make_trace_(set, false, &used);
+      trace_fn t = make_trace_(set, true, &used);
       std::string label = used.splitting != resolved_.splitting ? "efficiency splitting"
                           : *used.camera_split != *resolved_.camera_split
                               ? "camera split " + std::to_string(int(*used.camera_split))
@@ -508,8 +508,9 @@ class render_session {
   }
 
   // One trial pass of the tuning window (docs/method.md, "The tuning window"): the candidate
-  // still racing that has had the least time, on every kTrialStride-th pixel, reading the
-  // cache and recording nothing, into its tally (not the image). Once every candidate racing
+  // still racing that has had the least time, on every kTrialStride-th pixel, recording like an
+  // image pass (so that its cost counts the records and the merge), into its tally, not the
+  // image. Once every candidate racing
   // has kRacePasses passes, those below kRaceDrop times the best's efficiency leave the race
   // (all but the cache as configured, which the others are measured against).
   // When the trials have had their share of the budget (or one is left) the most efficient
@@ -521,10 +522,10 @@ class render_session {
       if (e.racing && (!t || e.tally.seconds < t->tally.seconds)) t = &e;
     const auto start = std::chrono::steady_clock::now();
     path_stats ignored;
-    // each candidate's own random numbers (bits 59-62), apart from the image's and the pilot's
-    const auto k = std::uint64_t(t - tuning_.data());
-    trace_pass(t->trace, trial_pass_++ | ((k + 8) << 59), t->tally.sums, t->tally.squares, &ignored,
-               false, kTrialStride);
+    // a pass index (random numbers and record keys) of the render's own sequence
+    trace_pass(t->trace, next_pass_++, t->tally.sums, t->tally.squares, &ignored, false,
+               kTrialStride);
+    if (opt_.learning == learning_mode::staged && next_pass_ % opt_.stage_spp == 0) end_stage();
     const double dt =
         std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
     ++t->tally.passes;
@@ -551,7 +552,8 @@ class render_session {
     for (const auto& e : tuning_)
       tuning_report_.push_back({e.label, e.tally.efficiency(), e.tally.passes});
     if (winner > 0) {
-      trace_ = make_trace_(tuning_[winner].settings, true, &resolved_);
+      trace_ = tuning_[winner].trace;
+      resolved_ = tuning_[winner].settings;
       retuned_ = true;
     }
     tuning_.clear();
@@ -568,7 +570,7 @@ class render_session {
     std::string label;
     double spent = 0.0;  // its seconds over the whole pilot (the tally's: its window's)
   };
-  // A candidate of the tuning window: the cache with these settings, reading it only.
+  // A candidate of the tuning window: the cache with these settings, recording.
   struct tuning_entry {
     trace_fn trace;
     pilot_tally tally;
@@ -582,7 +584,7 @@ class render_session {
   // the tuning window, in shares of the budget: late enough for a cache that has learned, early
   // enough for the choice to pay
   // the tuning window: from this share of the budget, for this share of it in trials
-  static constexpr double kTuning[2] = {0.1, 0.03};
+  static constexpr double kTuning[2] = {0.1, 0.02};
   static constexpr int kTrialStride = 4;  // a trial pass traces every 4th pixel
   static constexpr int kRacePasses = 8;
   static constexpr double kRaceDrop = 0.4;
@@ -609,7 +611,7 @@ class render_session {
   integrator_settings resolved_;
   bool uses_cache_ = false;
   int spp_ = 0;                   // passes in the image
-  std::uint64_t next_pass_ = 0;   // passes traced (the image's and the pilot's cache passes)
+  std::uint64_t next_pass_ = 0;   // passes traced (the image's, the pilot's cache passes, trials)
   std::uint64_t rival_pass_ = 0;  // the pilot's rivals' passes
   double seconds_ = 0.0;          // all passes' time, the pilot's included
   bool piloting_ = false;
@@ -621,7 +623,6 @@ class render_session {
   std::vector<pilot_entry> pilot_report_, tuning_report_;
   std::vector<tuning_entry> tuning_;  // the tuning window's candidates, the configured first
   double tune_from_ = 0.0, trial_budget_ = 0.0, trial_spent_ = 0.0;
-  std::uint64_t trial_pass_ = 0;
   bool retuned_ = false;
   bool budgeted_ = false;  // set_time_budget has been called
 };

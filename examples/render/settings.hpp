@@ -140,7 +140,7 @@ inline const std::vector<setting>& settings_table() {
       choice<bool>(
           "tuning", [](S& s) -> bool& { return s.options.tuning; }, {{"on", true}, {"off", false}},
           "with --time and a cache (if the pilot keeps it): a tuning window (from 10 % of the "
-          "time, 3 % of it in trial passes outside the image) races the automatic camera split, "
+          "time, 2 % of it in trial passes outside the image) races the automatic camera split, "
           "deep estimator and splitting against the other values; the most efficient goes on",
           "off"),
       [] {  // the vertex policy's uses besides the cache
