@@ -4,9 +4,10 @@
 //   staged (default): each thread buffers its records; after every stage_spp passes they are
 //     merged in key order (smc::merge_stage). Any thread count gives the same image.
 //   immediate: the paper's exact online updates, one thread.
-// With a time budget, a pilot first measures the cache's efficiency against plain MC, the same
-// estimator without the cache and the cache with the other camera split and deep estimator,
-// and keeps the best; its passes are not in the image (docs/method.md, "The pilot").
+// With a time budget, a pilot first measures the cache's efficiency against plain MC and the
+// same estimator without the cache and keeps the best; then a tuning window races the
+// automatic camera split, deep estimator and splitting against the other values in trial
+// passes. Neither's passes are in the image (docs/method.md, "The pilot", "The tuning window").
 // Shared by smc-render, the Figure 3 study and the integrator tests.
 #pragma once
 
@@ -73,7 +74,7 @@ struct render_options {
   double pilot = 0.03;
   // ... and, if the pilot keeps the cache, a tuning window that races the cache as configured
   // against the other values of the global choices left automatic (render_session::
-  // retuned_candidates; docs/method.md, "The pilot")
+  // retuned_candidates; docs/method.md, "The tuning window")
   bool tuning = true;
 };
 
@@ -182,12 +183,12 @@ class render_session {
   // Whether the tuning window replaced the settings as configured (integrator_used: the new).
   bool retuned() const { return retuned_; }
 
-  // The candidates of the tuning window (docs/method.md, "The pilot"): for each global choice
-  // of the ray-cv estimator with the residual roulette that the settings leave unset, the other
-  // value from the one its rule gives — the camera split (2 or 5) and the estimator below the
-  // camera segment (ray-cv or free flight with the cache on the camera segment only) — and,
-  // with ray-cv below, the efficiency splitting (s from the leaves' residual moments and the
-  // measured costs, roulette only below the camera segment) for the residual roulette.
+  // The candidates of the tuning window (docs/method.md, "The tuning window"): for each global
+  // choice of the ray-cv estimator with the residual roulette that the settings leave unset,
+  // the other value from the one its rule gives — the camera split (2 or 5) and the estimator
+  // below the camera segment (ray-cv or free flight with the cache on the camera segment only)
+  // — and, with ray-cv below, the efficiency splitting (s from the leaves' residual moments and
+  // the measured costs, roulette only below the camera segment) for the residual roulette.
   std::vector<integrator_settings> retuned_candidates() const {
     std::vector<integrator_settings> out;
     const integrator_settings& asked = opt_.asked ? *opt_.asked : opt_.integrator;
