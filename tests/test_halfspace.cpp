@@ -166,36 +166,45 @@ TEST_CASE("halfspace: the variance is finite at albedo 0.999", "[halfspace]") {
   check_finite_variance(0.999f, 200);
 }
 
+// A render of the half-space at albedo 0.8 for `seconds`, with the pilot and the tuning window
+// `o` asks for, and its exact value.
+struct timed_halfspace {
+  world scene = halfspace(0.8f, 1.0f);
+  double exact = chandrasekhar_h(0.8f).exit_radiance(1.0);
+  render_session session;
+  explicit timed_halfspace(const render_options& o) : session(scene, o) {}
+  void run(double seconds) {
+    session.set_time_budget(seconds);
+    while (session.seconds() < seconds) session.run_pass();
+  }
+};
+
 // The pilot (renderer.hpp; docs/method.md, "The pilot"): whichever it keeps, the image after it
 // holds none of its passes and stays unbiased.
 TEST_CASE("halfspace: a render with a pilot is unbiased whichever it keeps", "[halfspace]") {
-  const world scene = halfspace(0.8f, 1.0f);
-  const double exact = chandrasekhar_h(0.8f).exit_radiance(1.0);
   render_options o = options("is1_cv2", estimator_kind::ray_cv, 17);
   o.pilot = 0.3;
-  render_session s(scene, o);
-  s.set_time_budget(2.0);
-  while (s.seconds() < 2.0) s.run_pass();
+  timed_halfspace h(o);
+  h.run(2.0);
+  const render_session& s = h.session;
   INFO("pilot: " << (s.pilot() == render_session::pilot_result::cache ? "cache" : "a rival")
                  << " ratio " << s.pilot_ratio() << ", image passes " << s.spp());
   CHECK(s.pilot() != render_session::pilot_result::none);
   CHECK(s.pilot_seconds() >= 0.6);
   CHECK(s.spp() == int(s.pass_means().size()));
-  check_exact(mean_of_passes(s.pass_means()), exact);
+  check_exact(mean_of_passes(s.pass_means()), h.exact);
 }
 
 // The tuning window (renderer.hpp; docs/method.md, "The tuning window"): its trial passes are
 // not in the image, the candidate kept goes on recording, and the image stays unbiased.
 TEST_CASE("halfspace: a render through the tuning window is unbiased", "[halfspace]") {
-  const world scene = halfspace(0.8f, 1.0f);
-  const double exact = chandrasekhar_h(0.8f).exit_radiance(1.0);
   render_options o = options("is1_cv2", estimator_kind::ray_cv, 23);
   o.pilot = 0.0;
-  render_session s(scene, o);
+  timed_halfspace h(o);
+  const render_session& s = h.session;
   REQUIRE(s.retuned_candidates().size() == 2);  // camera split 2, ray-cv below
-  s.set_time_budget(2.0);
-  while (s.seconds() < 2.0) s.run_pass();
+  h.run(2.0);
   INFO((s.retuned() ? "retuned" : "as configured") << ", image passes " << s.spp());
   CHECK(s.tuning_report().size() == 3);
-  check_exact(mean_of_passes(s.pass_means()), exact);
+  check_exact(mean_of_passes(s.pass_means()), h.exact);
 }

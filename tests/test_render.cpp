@@ -750,9 +750,9 @@ TEST_CASE("the tuning window races the automatic choices and keeps one", "[rende
     render_session s(scene, o);
     const auto c = s.retuned_candidates();
     REQUIRE(c.size() == 3);
-    CHECK(*c[0].camera_split == 2.0f);  // the test-bed's rule gives 5
-    CHECK(*c[1].deep == estimator_kind::free_flight);
-    CHECK(c[2].splitting == splitting_kind::efficiency);
+    CHECK(*c[0].settings.camera_split == 2.0f);  // the test-bed's rule gives 5
+    CHECK(*c[1].settings.deep == estimator_kind::free_flight);
+    CHECK(c[2].settings.splitting == splitting_kind::efficiency);
     s.set_time_budget(1.0);
     std::uint64_t records = 0;
     while (s.seconds() < 1.0) {

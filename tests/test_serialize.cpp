@@ -316,13 +316,19 @@ TEST_CASE("version 1 and 2 files (no vertex policy, no directional depth) still 
   }
 }
 
-TEST_CASE("the vertex policy's settings, moments and choices round-trip", "[serialize]") {
+// A learned cache whose leaf at x has 200 records with these policy terms (a policy state of
+// its own).
+radiance_cache<glm::vec3> with_policy_leaf(const glm::vec3& x, const policy_sample& terms) {
   auto cache = learned<glm::vec3>(3000);
-  const glm::vec3 x(0.1f, 0.2f, 0.3f);
-  // a leaf with a policy state of its own
   cache_record<glm::vec3> r{x, glm::vec3(0, 0, 1), glm::vec3(1.0f)};
-  r.policy = policy_sample{{{2.0f, 0.5f, 1.0f}, {5.0f, 0.5f, 1.0f}, {4.0f, 0.5f, 1.0f}}};
+  r.policy = terms;
   for (int i = 0; i < 200; ++i) REQUIRE(cache.record<cv_order::none>(r));
+  return cache;
+}
+
+TEST_CASE("the vertex policy's settings, moments and choices round-trip", "[serialize]") {
+  const glm::vec3 x(0.1f, 0.2f, 0.3f);
+  auto cache = with_policy_leaf(x, {{{2.0f, 0.5f, 1.0f}, {5.0f, 0.5f, 1.0f}, {4.0f, 0.5f, 1.0f}}});
   REQUIRE(cache.leaf(cache.leaf_at(x)).choice().use == vertex_use::plain);
   const std::string file = saved(cache);
   const auto loaded = load_string(file);
@@ -367,11 +373,8 @@ TEST_CASE("the vertex policy's settings, moments and choices round-trip", "[seri
 // Version 3 stored no blend: its moments load as the strategy mixture's (a tie the blend does
 // not win), its ε_b as the default, and a blend use is refused.
 TEST_CASE("version 3 files (no blend) still load", "[serialize]") {
-  auto cache = learned<glm::vec3>(3000);
   const glm::vec3 x(0.1f, 0.2f, 0.3f);
-  cache_record<glm::vec3> r{x, glm::vec3(0, 0, 1), glm::vec3(1.0f)};
-  r.policy = policy_sample{{{2.0f, 0.5f, 1.0f}, {5.0f, 0.5f, 1.0f}, {1.0f, 0.0f, 1.0f}}};
-  for (int i = 0; i < 200; ++i) REQUIRE(cache.record<cv_order::none>(r));
+  auto cache = with_policy_leaf(x, {{{2.0f, 0.5f, 1.0f}, {5.0f, 0.5f, 1.0f}, {1.0f, 0.0f, 1.0f}}});
   REQUIRE(cache.leaf(cache.leaf_at(x)).choice().use == vertex_use::blend);
   const std::string v4 = saved(cache);
   const std::size_t nodes = cache.tree().nodes().size(), leaves = cache.tree().payloads().size();

@@ -130,11 +130,10 @@ class render_session {
   // during the pilot, into the pilot's tallies).
   void run_pass() {
     if (piloting_) return pilot_pass();
-    const auto start = std::chrono::steady_clock::now();
-    pass_means_.push_back(trace_pass(trace_, next_pass_++, sums_, squares_, &stats_, true));
+    double mean = 0.0;
+    seconds_ += learning_pass(trace_, sums_, squares_, &stats_, true, 1, &mean);
+    pass_means_.push_back(mean);
     ++spp_;
-    if (opt_.learning == learning_mode::staged && next_pass_ % opt_.stage_spp == 0) end_stage();
-    seconds_ += std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
     if (!tuning_.empty() && seconds_ >= tune_from_) trial_pass();
   }
 
@@ -146,19 +145,14 @@ class render_session {
     if (opt_.pilot > 0.0) start_pilot(opt_.pilot * seconds);
     // the tuning window, if the cache is kept: the cache as configured against itself with each
     // global choice the settings leave to the rules made the other way
-    const auto candidates = opt_.tuning ? retuned_candidates() : std::vector<integrator_settings>();
+    auto candidates = opt_.tuning ? retuned_candidates() : std::vector<candidate>();
     if (candidates.empty()) return;
-    integrator_settings configured;
-    trace_fn t0 = make_trace_(opt_.asked ? *opt_.asked : opt_.integrator, true, &configured);
-    tuning_.push_back({std::move(t0), pilot_tally(sums_.size()), configured, "as configured"});
-    for (const integrator_settings& set : candidates) {
+    candidates.insert(candidates.begin(),
+                      candidate{opt_.asked ? *opt_.asked : opt_.integrator, "as configured"});
+    for (const candidate& c : candidates) {
       integrator_settings used;
-      trace_fn t = make_trace_(set, true, &used);
-      std::string label = used.splitting != resolved_.splitting ? "efficiency splitting"
-                          : *used.camera_split != *resolved_.camera_split
-                              ? "camera split " + std::to_string(int(*used.camera_split))
-                              : std::string(estimator_name(*used.deep)) + " below";
-      tuning_.push_back({std::move(t), pilot_tally(sums_.size()), used, std::move(label)});
+      trace_fn t = make_trace_(c.settings, true, &used);
+      tuning_.push_back({std::move(t), pilot_tally(sums_.size()), used, c.label});
     }
     tune_from_ = kTuning[0] * seconds;
     trial_budget_ = kTuning[1] * seconds;
@@ -189,8 +183,12 @@ class render_session {
   // below the camera segment (ray-cv or free flight with the cache on the camera segment only)
   // — and, with ray-cv below, the efficiency splitting (s from the leaves' residual moments and
   // the measured costs, roulette only below the camera segment) for the residual roulette.
-  std::vector<integrator_settings> retuned_candidates() const {
-    std::vector<integrator_settings> out;
+  struct candidate {
+    integrator_settings settings;  // as asked, one choice made
+    std::string label;
+  };
+  std::vector<candidate> retuned_candidates() const {
+    std::vector<candidate> out;
     const integrator_settings& asked = opt_.asked ? *opt_.asked : opt_.integrator;
     if (!uses_cache_ || resolved_.kind != estimator_kind::ray_cv ||
         *resolved_.splitting != splitting_kind::roulette)
@@ -198,18 +196,18 @@ class render_session {
     if (!asked.camera_split) {
       integrator_settings s = asked;
       s.camera_split = *resolved_.camera_split == kSplits[0] ? kSplits[1] : kSplits[0];
-      out.push_back(s);
+      out.push_back({s, "camera split " + std::to_string(int(*s.camera_split))});
     }
     if (!asked.deep && !asked.cache_bounces) {
       integrator_settings s = asked;
       s.deep = *resolved_.deep == estimator_kind::ray_cv ? estimator_kind::free_flight
                                                          : estimator_kind::ray_cv;
-      out.push_back(s);
+      out.push_back({s, std::string(estimator_name(*s.deep)) + " below"});
     }
     if (!asked.splitting && *resolved_.deep == estimator_kind::ray_cv) {
       integrator_settings s = asked;
       s.splitting = splitting_kind::efficiency;
-      out.push_back(s);
+      out.push_back({s, "efficiency splitting"});
     }
     return out;
   }
@@ -400,20 +398,26 @@ class render_session {
     return total / (3.0 * double(sums.size()));
   }
 
+  // A pass of the render's own sequence (next_pass_: its random numbers and record keys) that
+  // records into the cache, with the stage boundary after it: its seconds (and its mean).
+  double learning_pass(const trace_fn& trace, std::vector<glm::dvec3>& sums,
+                       std::vector<glm::dvec3>& squares, path_stats* into, bool guide_variance,
+                       int stride, double* mean = nullptr) {
+    const auto start = std::chrono::steady_clock::now();
+    const double m = trace_pass(trace, next_pass_++, sums, squares, into, guide_variance, stride);
+    if (opt_.learning == learning_mode::staged && next_pass_ % opt_.stage_spp == 0) end_stage();
+    if (mean) *mean = m;
+    return std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+  }
+
   // The pilot against the renders without the cache, for this many seconds.
   void start_pilot(double seconds) {
     pilot_seconds_ = seconds;
     piloting_ = true;
-    auto add = [&](trace_fn trace, const integrator_settings& used, pilot_result kind,
-                   double margin, std::string label) {
-      rivals_.push_back(
-          {std::move(trace), pilot_tally(sums_.size()), kind, margin, used, std::move(label)});
-    };
     auto uncached = [&](const integrator_settings& set, pilot_result kind, double margin,
                         const char* label) {
-      integrator_settings used;
-      trace_fn t = traced<smc::is0_cv0>(set, false, &used);
-      add(std::move(t), used, kind, margin, label);
+      rivals_.push_back({traced<smc::is0_cv0>(set, false, nullptr), pilot_tally(sums_.size()), kind,
+                         margin, label});
     };
     integrator_settings plain;
     plain.kind = estimator_kind::free_flight;
@@ -439,10 +443,7 @@ class render_session {
     const bool judged = pilot_spent_ >= judge_from_;
     if (scratch_.sums.empty()) scratch_ = pilot_tally(sums_.size());
     pilot_tally& c = judged ? pilot_cache_ : scratch_;
-    trace_pass(trace_, next_pass_++, c.sums, c.squares, &stats_, false);
-    if (opt_.learning == learning_mode::staged && next_pass_ % opt_.stage_spp == 0) end_stage();
-    const double cache_time =
-        std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+    const double cache_time = learning_pass(trace_, c.sums, c.squares, &stats_, false, 1);
     if (judged) {
       ++c.passes;
       c.seconds += cache_time;
@@ -521,37 +522,34 @@ class render_session {
     tuning_entry* t = nullptr;
     for (auto& e : tuning_)
       if (e.racing && (!t || e.tally.seconds < t->tally.seconds)) t = &e;
-    const auto start = std::chrono::steady_clock::now();
     path_stats ignored;
-    // a pass index (random numbers and record keys) of the render's own sequence
-    trace_pass(t->trace, next_pass_++, t->tally.sums, t->tally.squares, &ignored, false,
-               kTrialStride);
-    if (opt_.learning == learning_mode::staged && next_pass_ % opt_.stage_spp == 0) end_stage();
     const double dt =
-        std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+        learning_pass(t->trace, t->tally.sums, t->tally.squares, &ignored, false, kTrialStride);
     ++t->tally.passes;
     t->tally.seconds += dt;
     trial_spent_ += dt;
     seconds_ += dt;
-    double best = 0.0;
-    int racing = 0;
     for (const auto& e : tuning_)
-      if (e.racing) {
-        if (e.tally.passes < kRacePasses) return;
-        best = std::max(best, e.tally.efficiency());
-      }
-    for (auto& e : tuning_)  // the configured stays: the others are measured against it
-      if (&e != &tuning_[0] && e.racing && !(e.tally.efficiency() >= kRaceDrop * best))
-        e.racing = false;
-    for (const auto& e : tuning_) racing += e.racing ? 1 : 0;
+      if (e.racing && e.tally.passes < kRacePasses) return;
+    std::vector<double> eff(tuning_.size());  // each candidate's, once (an O(pixels) sum)
+    double best = 0.0;
+    for (std::size_t j = 0; j < tuning_.size(); ++j) {
+      eff[j] = tuning_[j].tally.efficiency();
+      if (tuning_[j].racing) best = std::max(best, eff[j]);
+    }
+    int racing = 0;
+    for (std::size_t j = 0; j < tuning_.size(); ++j) {
+      // the configured stays: the others are measured against it
+      if (j > 0 && tuning_[j].racing && !(eff[j] >= kRaceDrop * best)) tuning_[j].racing = false;
+      racing += tuning_[j].racing ? 1 : 0;
+    }
     if (racing > 1 && trial_spent_ < trial_budget_) return;
-    auto score = [](const tuning_entry& e) { return e.racing ? e.tally.efficiency() : -1.0; };
+    auto score = [&](std::size_t j) { return tuning_[j].racing ? eff[j] : -1.0; };
     std::size_t winner = 0;
     for (std::size_t j = 1; j < tuning_.size(); ++j)
-      if (score(tuning_[j]) > score(tuning_[winner]) * (winner == 0 ? kRetunedMargin : 1.0))
-        winner = j;
-    for (const auto& e : tuning_)
-      tuning_report_.push_back({e.label, e.tally.efficiency(), e.tally.passes});
+      if (score(j) > score(winner) * (winner == 0 ? kRetunedMargin : 1.0)) winner = j;
+    for (std::size_t j = 0; j < tuning_.size(); ++j)
+      tuning_report_.push_back({tuning_[j].label, eff[j], tuning_[j].tally.passes});
     if (winner > 0) {
       trace_ = tuning_[winner].trace;
       resolved_ = tuning_[winner].settings;
@@ -560,14 +558,13 @@ class render_session {
     tuning_.clear();
   }
 
-  // A pilot rival: a render without the cache, how much more efficient than the cache it must
-  // be to be chosen, and its settings (resolved).
+  // A pilot rival: a render without the cache, and how much more efficient than the cache it
+  // must be to be chosen.
   struct rival {
     trace_fn trace;
     pilot_tally tally;
     pilot_result kind;
     double margin;
-    integrator_settings settings;
     std::string label;
     double spent = 0.0;  // its seconds over the whole pilot (the tally's: its window's)
   };
@@ -582,9 +579,8 @@ class render_session {
   static constexpr double kUncachedMargin = 1.5;
   // a retuned cache reads the same cache: a margin against the noise of a few passes only
   static constexpr double kRetunedMargin = 1.1;
-  // the tuning window, in shares of the budget: late enough for a cache that has learned, early
-  // enough for the choice to pay
-  // the tuning window: from this share of the budget, for this share of it in trials
+  // the tuning window: from this share of the budget (late enough for a cache that has
+  // learned, early enough for the choice to pay), for this share of it in trials
   static constexpr double kTuning[2] = {0.1, 0.02};
   static constexpr int kTrialStride = 4;  // a trial pass traces every 4th pixel
   static constexpr int kRacePasses = 8;

@@ -304,6 +304,9 @@ class inscatter_estimator
     const Spectrum cached = d.cached_radiance_at(r.st);
     const Spectrum g = d.unweighted_control(r, cached);
     const float beta = d.control_weight();
+    // the candidates' densities at ω; the blend's is the sampled one in a blend leaf
+    const float eps_b = blend_defensive(d);
+    const float p_blend = eps_b == d.defensive() ? r.pdf : d.pdf_with(r, eps_b);
     return {x,
             d.wo(),
             r.direction,
@@ -313,7 +316,7 @@ class inscatter_estimator
             scale(g, beta),
             record_hint<Spectrum>{l.node(), l.shape(), r.cell, cached},
             vertex_policy_state<Spectrum>{d.unweighted_integral(), g, d.strategy_pdf(r), r.lobe_pdf,
-                                          d.pdf_with(r, blend_defensive(d))},
+                                          p_blend},
             use};
   }
 
