@@ -8,6 +8,7 @@ target_link_libraries(smc_test_main PUBLIC Catch2::Catch2 smc::smc smc_sanitizer
 
 set(SMC_TESTS
   test_statistics
+  test_math
   test_direction
   test_partial_sum_tree
   test_bspline_grid

@@ -60,7 +60,8 @@ TEMPLATE_TEST_CASE("deferred writes then flush() make the tree set() makes, bit 
   for (std::uint32_t n : {1u, 2u, 7u, 33u, 128u, 1000u}) {
     TestType direct(n), deferred(n);
     for (int batch = 0; batch < 300; ++batch) {
-      const std::uint32_t writes = 1 + rng.next_uint() % 12;
+      // up to 12 writes, or a batch as large as the tree (every group above rebuilt once)
+      const std::uint32_t writes = batch % 10 == 9 ? n : 1 + rng.next_uint() % 12;
       for (std::uint32_t w = 0; w < writes; ++w) {
         const std::uint32_t i = rng.next_uint() % n;
         // values over many decades, zeros included: the rounding of every prefix is exercised
@@ -208,10 +209,12 @@ TEST_CASE("total 0 falls back to the uniform distribution", "[partial_sum_tree]"
 }
 
 TEST_CASE("memory: about 1.6 values per leaf for the default tree", "[partial_sum_tree]") {
-  // 1024 leaves, buckets of 4: 256 bucket sums, then prefix levels of 256, 32 and 8 values
+  // 1024 leaves, buckets of 4: 256 bucket sums, then prefix levels of 256, 32 and 8 values,
+  // and the bitmap of deferred writes (one bit per bucket: four 64-bit words)
   const tree_f4 tree(1024);
-  CHECK(tree.bytes() == (1024 + 256 + 256 + 32 + 8) * sizeof(float));
+  CHECK(tree.bytes() == (1024 + 256 + 256 + 32 + 8) * sizeof(float) + 4 * 8);
+  CHECK(tree.bytes() == tree_f4::bytes_for(1024));
   // the paper's binary tree: N leaves, N bucket sums (B = 1), then N, N/2, ... prefixes
   const tree_f1 binary(8);
-  CHECK(binary.bytes() == (8 + 8 + 8 + 4 + 2) * sizeof(float));
+  CHECK(binary.bytes() == (8 + 8 + 8 + 4 + 2) * sizeof(float) + 8);
 }

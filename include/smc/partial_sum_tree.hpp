@@ -50,9 +50,6 @@ class partial_sum_tree {
   using value_type = T;
   static constexpr std::uint32_t fanout = K;
   static constexpr std::uint32_t bucket_size = B;
-  // The widest span of buckets set_deferred() leaves pending before it flushes (independent
-  // chains: a flush of it takes about as long as a few set() calls).
-  static constexpr std::uint32_t max_deferred_buckets = 8 * K;
 
   // The leaf drawn by sample() and the probability of drawing it (= probability(leaf)).
   struct sample_result {
@@ -70,13 +67,17 @@ class partial_sum_tree {
     const std::size_t size = layout(n_, offset_, &levels_);
     leaves_.assign(std::size_t((n_ + B - 1) / B) * B, T(0));
     sums_.assign(size, T(0));
+    dirty_.assign(dirty_words(n_), 0);
+    dirty_lo_ = ~std::uint32_t(0);
+    dirty_hi_ = 0;
   }
 
   // bytes() of a freshly allocated tree of n leaves.
   static std::size_t bytes_for(std::uint32_t n) {
     std::uint32_t offsets[max_levels], levels = 0;
     const std::size_t sums = layout(n < 1 ? 1 : n, offsets, &levels);
-    return (std::size_t((n + B - 1) / B) * B + sums) * sizeof(T);
+    return (std::size_t((n + B - 1) / B) * B + sums) * sizeof(T) +
+           dirty_words(n < 1 ? 1 : n) * sizeof(std::uint64_t);
   }
 
   std::uint32_t size() const { return n_; }
@@ -101,32 +102,51 @@ class partial_sum_tree {
 
   void add(std::uint32_t i, T delta) { set(i, leaves_[i] + delta); }
 
-  // Sets leaf i and leaves the sums above it to flush(): a batch of nearby writes then costs
-  // one pass over the buckets it spans instead of one serial chain per write. The pending span
-  // is kept to max_deferred_buckets (a write farther away flushes first), so a flush never
-  // costs O(N) for a few scattered writes. Until flush(), sample(), probability() and total()
+  // Sets leaf i and leaves the sums above it to flush(): the written buckets are marked in a
+  // bitmap, and flush() rebuilds each group above them once, however many of its members
+  // changed and wherever they are, so a batch of w writes costs at most min(w·K·levels, N)
+  // additions instead of w serial chains. Until flush(), sample(), probability() and total()
   // must not be called (asserted).
   void set_deferred(std::uint32_t i, T value) {
     assert(i < n_);
     assert(std::isfinite(value) && value >= T(0));
     leaves_[i] = sanitize(value);
-    const std::uint32_t b = i / B;
-    const std::uint32_t lo = b < dirty_lo_ ? b : dirty_lo_,
-                        hi = b + 1 > dirty_hi_ ? b + 1 : dirty_hi_;
-    if (pending() && hi - lo > max_deferred_buckets) {
-      flush();
-      dirty_lo_ = b;
-      dirty_hi_ = b + 1;
-    } else {
-      dirty_lo_ = lo;
-      dirty_hi_ = hi;
-    }
+    const std::uint32_t b = i / B, w = b / 64;
+    dirty_[w] |= std::uint64_t(1) << (b % 64);
+    dirty_lo_ = w < dirty_lo_ ? w : dirty_lo_;
+    dirty_hi_ = w + 1 > dirty_hi_ ? w + 1 : dirty_hi_;
   }
-  // Recomputes the sums above the leaves set since the last flush: the same arithmetic as
-  // set(), so the tree is bit for bit what the writes one by one would have made.
+  // Recomputes the sums above the leaves set since the last flush, level by level: the same
+  // arithmetic as set(), so the tree is bit for bit what the writes one by one would have made.
+  // The bitmap is reused in place for each level's dirty nodes (group g = node / K ≤ node:
+  // a bit is written only at or behind the word being scanned).
   void flush() {
     if (!pending()) return;
-    update_buckets(dirty_lo_, dirty_hi_);
+    std::uint32_t lo = dirty_lo_, hi = dirty_hi_;
+    for (std::uint32_t w = lo; w < hi; ++w)
+      for (std::uint64_t bits = dirty_[w]; bits != 0; bits &= bits - 1) {
+        const std::uint32_t b = w * 64 + lowest_bit(bits);
+        sums_[b] = bucket_sum(b);
+      }
+    for (std::uint32_t l = 1; l <= levels_; ++l) {
+      std::uint32_t last = ~std::uint32_t(0), next_lo = ~std::uint32_t(0), next_hi = 0;
+      for (std::uint32_t w = lo; w < hi; ++w) {
+        std::uint64_t bits = dirty_[w];
+        dirty_[w] = 0;
+        for (; bits != 0; bits &= bits - 1) {
+          const std::uint32_t node = w * 64 + lowest_bit(bits), g = node / K;
+          if (g == last) continue;
+          rebuild_group(l, g, node % K);  // from its first changed member on
+          last = g;
+          dirty_[g / 64] |= std::uint64_t(1) << (g % 64);
+          next_lo = g / 64 < next_lo ? g / 64 : next_lo;
+          next_hi = g / 64 + 1;
+        }
+      }
+      lo = next_lo;
+      hi = next_hi;
+    }
+    for (std::uint32_t w = lo; w < hi; ++w) dirty_[w] = 0;
     dirty_lo_ = ~std::uint32_t(0);
     dirty_hi_ = 0;
   }
@@ -245,7 +265,10 @@ class partial_sum_tree {
   }
 
   // Bytes held by the arrays (their capacities).
-  std::size_t bytes() const { return (leaves_.capacity() + sums_.capacity()) * sizeof(T); }
+  std::size_t bytes() const {
+    return (leaves_.capacity() + sums_.capacity()) * sizeof(T) +
+           dirty_.capacity() * sizeof(std::uint64_t);
+  }
 
  private:
   // Prefix levels for up to 2^32 leaves: ⌈32 / log2 K⌉, plus the bucket level and an end mark.
@@ -295,6 +318,18 @@ class partial_sum_tree {
   }
   static T sanitize(T v) { return (v >= T(0) && v <= std::numeric_limits<T>::max()) ? v : T(0); }
   static std::size_t round_up(std::uint32_t n) { return std::size_t((n + K - 1) / K) * K; }
+  // Words of the bitmap of written buckets (set_deferred) for n leaves.
+  static std::size_t dirty_words(std::uint32_t n) { return ((n + B - 1) / B + 63) / 64; }
+  static std::uint32_t lowest_bit(std::uint64_t bits) {
+    assert(bits != 0);
+#if defined(__GNUC__) || defined(__clang__)
+    return std::uint32_t(__builtin_ctzll(bits));
+#else
+    std::uint32_t k = 0;
+    while (!(bits & 1)) bits >>= 1, ++k;
+    return k;
+#endif
+  }
 
   T bucket_sum(std::uint32_t b) const {
     T s = T(0);
@@ -340,7 +375,8 @@ class partial_sum_tree {
   std::uint32_t offset_[max_levels] = {};  // start of prefix level l in sums_; [levels+1] = end
   std::vector<T> leaves_;                  // ⌈N/B⌉·B values
   std::vector<T> sums_;                    // bucket sums (padded to K), then the prefix levels
-  std::uint32_t dirty_lo_ = ~std::uint32_t(0), dirty_hi_ = 0;  // buckets set_deferred since flush
+  std::vector<std::uint64_t> dirty_;       // one bit per bucket set_deferred since flush()
+  std::uint32_t dirty_lo_ = ~std::uint32_t(0), dirty_hi_ = 0;  // the words of dirty_ in use
 };
 
 }  // namespace smc

@@ -1,0 +1,64 @@
+#include "smc/math.hpp"
+#include "smc/random.hpp"
+
+#include <catch2/catch.hpp>
+
+#include <cmath>
+#include <cstdint>
+#include <cstring>
+
+using namespace smc;
+
+namespace {
+// Distance in units in the last place between two finite floats of one sign.
+std::int64_t ulps(float a, float b) {
+  std::int32_t ia, ib;
+  std::memcpy(&ia, &a, sizeof a);
+  std::memcpy(&ib, &b, sizeof b);
+  const std::int64_t d = std::int64_t(ia) - std::int64_t(ib);
+  return d < 0 ? -d : d;
+}
+}  // namespace
+
+TEST_CASE("log1p_fast is within 4 ulp of log1p on (-1, 1]", "[math]") {
+  pcg32 rng(3, 7);
+  std::int64_t worst = 0;
+  auto check = [&](float y) {
+    const float exact = float(std::log1p(double(y)));
+    if (exact == 0.0f) {
+      worst = std::max<std::int64_t>(worst, log1p_fast(y) == 0.0f ? 0 : 1000);
+      return;
+    }
+    worst = std::max(worst, ulps(log1p_fast(y), exact));
+  };
+  for (int n = 0; n < 1000000; ++n) {
+    // uniform on (-1, 1] and log-uniform magnitudes down to 2^-60, both signs
+    check(1.0f - 2.0f * rng.next_float());
+    const float m = std::ldexp(1.0f + rng.next_float(), -int(rng.next_uint() % 60) - 1);
+    check(rng.next_float() < 0.5f ? m : -m);
+  }
+  for (float y : {0.0f, 1.0f, -0.5f, -0.29289321f, 0.41421356f, -0.99999994f}) check(y);
+  CHECK(worst <= 4);
+}
+
+TEST_CASE("sincos_turns is within 2e-7 of sin and cos of 2 pi s", "[math]") {
+  pcg32 rng(5, 11);
+  double worst = 0.0;
+  auto check = [&](float s) {
+    const sin_cos r = sincos_turns(s);
+    const double phi = 6.283185307179586476925 * double(s);
+    const double e =
+        std::max(std::abs(double(r.sin) - std::sin(phi)), std::abs(double(r.cos) - std::cos(phi)));
+    worst = e > worst || !(e == e) ? e : worst;  // a NaN poisons worst
+  };
+  for (int n = 0; n < 1000000; ++n) check(rng.next_float());
+  // the quarter-turn boundaries, the ends of [0, 1), and negative turns
+  for (int q = -8; q <= 8; ++q)
+    for (float d : {-1e-7f, 0.0f, 1e-7f, 0.125f, -0.125f}) check(0.25f * float(q) + d);
+  check(0.99999994f);
+  CHECK(worst <= 2e-7);
+  // exact where the direction's axes are
+  CHECK(sincos_turns(0.0f).sin == 0.0f);
+  CHECK(sincos_turns(0.0f).cos == 1.0f);
+  CHECK(sincos_turns(0.5f).cos == -1.0f);
+}
