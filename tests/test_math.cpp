@@ -62,3 +62,33 @@ TEST_CASE("sincos_turns is within 2e-7 of sin and cos of 2 pi s", "[math]") {
   CHECK(sincos_turns(0.0f).cos == 1.0f);
   CHECK(sincos_turns(0.5f).cos == -1.0f);
 }
+
+TEST_CASE("atan2_turns is within 1e-7 turns of atan2 / 2 pi, in [0, 1)", "[math]") {
+  pcg32 rng(8, 13);
+  double worst = 0.0;
+  bool in_range = true;
+  auto check = [&](float y, float x) {
+    const float s = atan2_turns(y, x);
+    in_range = in_range && s >= 0.0f && s < 1.0f;
+    if (x == 0.0f && y == 0.0f) return;  // the origin (a pole): 0, checked below
+    double exact = std::atan2(double(y), double(x)) / 6.283185307179586476925;
+    if (exact < 0.0) exact += 1.0;
+    double e = std::abs(double(s) - exact);
+    e = std::min(e, 1.0 - e);  // the seam: 0 and 1 are the same azimuth
+    worst = e > worst || !(e == e) ? e : worst;
+  };
+  for (int n = 0; n < 1000000; ++n) {
+    const float phi = 6.2831853f * rng.next_float();
+    const float r = std::ldexp(1.0f, int(rng.next_uint() % 40) - 20);
+    check(r * std::sin(phi), r * std::cos(phi));
+  }
+  // the axes, the diagonals, the reduction's threshold and signed zeros
+  for (float y : {0.0f, -0.0f, 1.0f, -1.0f, 0.41421356f, -0.41421356f, 1e-30f})
+    for (float x : {0.0f, -0.0f, 1.0f, -1.0f, 0.41421356f, -1e-30f}) check(y, x);
+  CHECK(in_range);
+  CHECK(worst <= 1e-7);
+  CHECK(atan2_turns(0.0f, 0.0f) == 0.0f);
+  CHECK(atan2_turns(-0.0f, -0.0f) == 0.0f);
+  CHECK(atan2_turns(0.0f, 1.0f) == 0.0f);
+  CHECK(atan2_turns(1.0f, 0.0f) == 0.25f);
+}

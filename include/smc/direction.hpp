@@ -41,10 +41,7 @@ inline glm::vec2 direction_to_st(const glm::vec3& w) {
   const float r2 = d.x * d.x + d.y * d.y;
   float t = z > 0.0f ? 0.5f * r2 / (1.0f + z) : 0.5f * (1.0f - z);
   t = t > 1.0f ? 1.0f : t;
-  float phi = std::atan2(d.y, d.x);  // (-π, π], 0 at the poles
-  if (phi < 0.0f) phi += two_pi;
-  float s = phi / two_pi;
-  if (!(s < 1.0f)) s = 0.0f;  // the φ seam: s → 1 wraps to column 0
+  const float s = atan2_turns(d.y, d.x);  // φ/2π ∈ [0, 1), 0 at the poles; s → 1 wraps to 0
   return {s, t};
 }
 

@@ -72,4 +72,29 @@ inline sin_cos sincos_turns(float s) {
   }
 }
 
+// The azimuth of (x, y) in turns, atan2(y, x)/2π wrapped into [0, 1) (direction.hpp's s), 0 at
+// the origin: inline, no libm call. The ratio a = min/max of |x|, |y| ∈ [0, 1], reduced to
+// [-tan π/8, tan π/8] around π/4 when above tan π/8, then Cephes' atanf polynomial (relative
+// error about 2e-7), unfolded by octant. Within 1e-7 turns of the exact value (test_math).
+inline float atan2_turns(float y, float x) {
+  const float ax = x < 0.0f ? -x : x, ay = y < 0.0f ? -y : y;
+  const float hi = ax > ay ? ax : ay, lo = ax > ay ? ay : ax;
+  float a = hi > 0.0f ? lo / hi : 0.0f, base = 0.0f;
+  if (a > 0.41421356237f) {
+    a = (a - 1.0f) / (a + 1.0f);
+    base = 0.78539816339f;
+  }
+  const float z = a * a;
+  float p = 8.05374449538e-2f;
+  p = p * z - 1.38776856032e-1f;
+  p = p * z + 1.99777106478e-1f;
+  p = p * z - 3.33329491539e-1f;
+  float r = base + (a + a * z * p);      // atan(lo / hi) ∈ [0, π/4]
+  if (ay > ax) r = 1.57079632679f - r;   // the octant above the diagonal
+  if (x < 0.0f) r = 3.14159265359f - r;  // the left half-plane
+  float turns = r * 0.15915494309f;      // / 2π, in [0, ½]
+  if (y < 0.0f) turns = 1.0f - turns;    // the lower half-plane: (½, 1]
+  return turns < 1.0f ? turns : 0.0f;    // the seam wraps to 0
+}
+
 }  // namespace smc

@@ -105,16 +105,18 @@ bool policy_terms(const Spectrum& f, const Spectrum& G, const Spectrum& g, float
   using traits = spectrum_traits<Spectrum>;
   constexpr int n = channels_of<Spectrum>;
   const double dens[policy_densities] = {double(p_lobe), double(p_mix), double(p_blend)};
+  const double inv_p = 1.0 / double(p);
   bool finite = true;
   for (int s = 0; s < policy_densities; ++s) {
     const double ps = dens[s];
     double a = 0.0, b = 0.0, cc = 0.0;
     if (ps > 0.0 && p > 0.0f) {
-      const double w = ps / double(p);
+      // one division per density (double: f/ps and its square overflow float for tiny ps)
+      const double w = ps * inv_p, inv_ps = 1.0 / ps;
       for (int c = 0; c < n; ++c) {
         const double Gc = double(traits::get(G, c));
-        const double x = double(traits::get(f, c)) / ps - Gc;
-        const double h = Gc - double(traits::get(g, c)) / ps;
+        const double x = double(traits::get(f, c)) * inv_ps - Gc;
+        const double h = Gc - double(traits::get(g, c)) * inv_ps;
         a += x * x;
         b += x * h;
         cc += h * h;
