@@ -41,28 +41,6 @@ TEST_CASE("log1p_fast is within 4 ulp of log1p on (-1, 1]", "[math]") {
   CHECK(worst <= 4);
 }
 
-TEST_CASE("sincos_turns is within 2e-7 of sin and cos of 2 pi s", "[math]") {
-  pcg32 rng(5, 11);
-  double worst = 0.0;
-  auto check = [&](float s) {
-    const sin_cos r = sincos_turns(s);
-    const double phi = 6.283185307179586476925 * double(s);
-    const double e =
-        std::max(std::abs(double(r.sin) - std::sin(phi)), std::abs(double(r.cos) - std::cos(phi)));
-    worst = e > worst || !(e == e) ? e : worst;  // a NaN poisons worst
-  };
-  for (int n = 0; n < 1000000; ++n) check(rng.next_float());
-  // the quarter-turn boundaries, the ends of [0, 1), and negative turns
-  for (int q = -8; q <= 8; ++q)
-    for (float d : {-1e-7f, 0.0f, 1e-7f, 0.125f, -0.125f}) check(0.25f * float(q) + d);
-  check(0.99999994f);
-  CHECK(worst <= 2e-7);
-  // exact where the direction's axes are
-  CHECK(sincos_turns(0.0f).sin == 0.0f);
-  CHECK(sincos_turns(0.0f).cos == 1.0f);
-  CHECK(sincos_turns(0.5f).cos == -1.0f);
-}
-
 TEST_CASE("atan2_turns is within 1e-7 turns of atan2 / 2 pi, in [0, 1)", "[math]") {
   pcg32 rng(8, 13);
   double worst = 0.0;

@@ -57,8 +57,8 @@ inline glm::vec3 st_to_direction(const glm::vec2& st) {
   const float cos_theta = 1.0f - 2.0f * st.y;
   const float tt = st.y * (1.0f - st.y);
   const float sin_theta = 2.0f * std::sqrt(tt > 0.0f ? tt : 0.0f);
-  const sin_cos phi = sincos_turns(st.x);  // φ = 2π·s
-  return {sin_theta * phi.cos, sin_theta * phi.sin, cos_theta};
+  const float phi = two_pi * st.x;
+  return {sin_theta * std::cos(phi), sin_theta * std::sin(phi), cos_theta};
 }
 
 // A W × H directional grid's shape. W ≥ 1, H ≥ 1.

@@ -37,41 +37,6 @@ inline float log1p_fast(float y) {
   return n * 0.693145751953125f + (n * 1.42860682030941723212e-6f + (2.0f * s + 2.0f * t));
 }
 
-// sin and cos of 2π·s (s in turns; the sampled direction's φ, direction.hpp): inline, no libm
-// call. s = q/4 + r with r ∈ [-1/8, 1/8] (exact for |s| < 2^21), then odd and even polynomials
-// of x = 2π·r ∈ [-π/4, π/4] to x⁹ and x¹⁰ (truncation below 2e-9), rotated by q quarter turns.
-// Within 2e-7 of the exact values (tests/test_math.cpp).
-struct sin_cos {
-  float sin, cos;
-};
-inline sin_cos sincos_turns(float s) {
-  const float h = 4.0f * s + 0.5f;
-  auto q = std::int32_t(h);
-  q -= std::int32_t(float(q) > h);  // floor for negative s too
-  const float x = 6.28318530717958647692f * (s - 0.25f * float(q)), x2 = x * x;
-  float ps = 1.0f / 362880.0f;
-  ps = ps * x2 - 1.0f / 5040.0f;
-  ps = ps * x2 + 1.0f / 120.0f;
-  ps = ps * x2 - 1.0f / 6.0f;
-  const float sn = x + x * x2 * ps;
-  float pc = 1.0f / 3628800.0f;
-  pc = pc * x2 - 1.0f / 40320.0f;
-  pc = pc * x2 + 1.0f / 720.0f;
-  pc = pc * x2 - 1.0f / 24.0f;
-  pc = pc * x2 + 0.5f;
-  const float cs = 1.0f - x2 * pc;
-  switch (q & 3) {
-    case 0:
-      return {sn, cs};
-    case 1:
-      return {cs, -sn};
-    case 2:
-      return {-sn, -cs};
-    default:
-      return {-cs, sn};
-  }
-}
-
 // The azimuth of (x, y) in turns, atan2(y, x)/2π wrapped into [0, 1) (direction.hpp's s), 0 at
 // the origin: inline, no libm call. The ratio a = min/max of |x|, |y| ∈ [0, 1], reduced to
 // [-tan π/8, tan π/8] around π/4 when above tan π/8, then Cephes' atanf polynomial (relative

@@ -116,37 +116,17 @@ class partial_sum_tree {
     dirty_lo_ = w < dirty_lo_ ? w : dirty_lo_;
     dirty_hi_ = w + 1 > dirty_hi_ ? w + 1 : dirty_hi_;
   }
-  // Recomputes the sums above the leaves set since the last flush, level by level: the same
-  // arithmetic as set(), so the tree is bit for bit what the writes one by one would have made.
-  // The bitmap is reused in place for each level's dirty nodes (group g = node / K ≤ node:
-  // a bit is written only at or behind the word being scanned).
+  // Recomputes the sums above the leaves set since the last flush: the same arithmetic as
+  // set(), so the tree is bit for bit what the writes one by one would have made.
   void flush() {
     if (!pending()) return;
-    std::uint32_t lo = dirty_lo_, hi = dirty_hi_;
-    for (std::uint32_t w = lo; w < hi; ++w)
-      for (std::uint64_t bits = dirty_[w]; bits != 0; bits &= bits - 1) {
-        const std::uint32_t b = w * 64 + lowest_bit(bits);
-        sums_[b] = bucket_sum(b);
-      }
-    for (std::uint32_t l = 1; l <= levels_; ++l) {
-      std::uint32_t last = ~std::uint32_t(0), next_lo = ~std::uint32_t(0), next_hi = 0;
-      for (std::uint32_t w = lo; w < hi; ++w) {
-        std::uint64_t bits = dirty_[w];
-        dirty_[w] = 0;
-        for (; bits != 0; bits &= bits - 1) {
-          const std::uint32_t node = w * 64 + lowest_bit(bits), g = node / K;
-          if (g == last) continue;
-          rebuild_group(l, g, node % K);  // from its first changed member on
-          last = g;
-          dirty_[g / 64] |= std::uint64_t(1) << (g % 64);
-          next_lo = g / 64 < next_lo ? g / 64 : next_lo;
-          next_hi = g / 64 + 1;
-        }
-      }
-      lo = next_lo;
-      hi = next_hi;
-    }
-    for (std::uint32_t w = lo; w < hi; ++w) dirty_[w] = 0;
+    const std::uint32_t first = dirty_lo_ * 64 + lowest_bit(dirty_[dirty_lo_]),
+                        last = (dirty_hi_ - 1) * 64 + highest_bit(dirty_[dirty_hi_ - 1]);
+    if (last - first < 8 * K)
+      update_buckets(first, last + 1);  // a narrow span (a small leaf's batch): one sweep
+    else
+      update_marked();
+    for (std::uint32_t w = dirty_lo_; w < dirty_hi_; ++w) dirty_[w] = 0;
     dirty_lo_ = ~std::uint32_t(0);
     dirty_hi_ = 0;
   }
@@ -320,6 +300,16 @@ class partial_sum_tree {
   static std::size_t round_up(std::uint32_t n) { return std::size_t((n + K - 1) / K) * K; }
   // Words of the bitmap of written buckets (set_deferred) for n leaves.
   static std::size_t dirty_words(std::uint32_t n) { return ((n + B - 1) / B + 63) / 64; }
+  static std::uint32_t highest_bit(std::uint64_t bits) {
+    assert(bits != 0);
+#if defined(__GNUC__) || defined(__clang__)
+    return 63u - std::uint32_t(__builtin_clzll(bits));
+#else
+    std::uint32_t k = 63;
+    while (!(bits >> k)) --k;
+    return k;
+#endif
+  }
   static std::uint32_t lowest_bit(std::uint64_t bits) {
     assert(bits != 0);
 #if defined(__GNUC__) || defined(__clang__)
@@ -363,6 +353,36 @@ class partial_sum_tree {
       lo = g_lo;
       hi = g_hi;
     }
+  }
+  // flush() of a wide span: the marked buckets' sums, then on each level the groups holding
+  // marked nodes, each once. The marks move up in place (group g = node / K ≤ node: a bit is
+  // written only at or behind the word being scanned); the last level's marks are cleared.
+  void update_marked() {
+    std::uint32_t lo = dirty_lo_, hi = dirty_hi_;
+    for (std::uint32_t w = lo; w < hi; ++w)
+      for (std::uint64_t bits = dirty_[w]; bits != 0; bits &= bits - 1) {
+        const std::uint32_t b = w * 64 + lowest_bit(bits);
+        sums_[b] = bucket_sum(b);
+      }
+    for (std::uint32_t l = 1; l <= levels_; ++l) {
+      std::uint32_t last = ~std::uint32_t(0), next_lo = ~std::uint32_t(0), next_hi = 0;
+      for (std::uint32_t w = lo; w < hi; ++w) {
+        std::uint64_t bits = dirty_[w];
+        dirty_[w] = 0;
+        for (; bits != 0; bits &= bits - 1) {
+          const std::uint32_t node = w * 64 + lowest_bit(bits), g = node / K;
+          if (g == last) continue;
+          rebuild_group(l, g, node % K);  // from its first changed member on
+          last = g;
+          dirty_[g / 64] |= std::uint64_t(1) << (g % 64);
+          next_lo = g / 64 < next_lo ? g / 64 : next_lo;
+          next_hi = g / 64 + 1;
+        }
+      }
+      lo = next_lo;
+      hi = next_hi;
+    }
+    for (std::uint32_t w = lo; w < hi; ++w) dirty_[w] = 0;
   }
   static std::uint32_t last_positive_member(const T* prefix) {
     std::uint32_t c = K - 1;

@@ -58,10 +58,10 @@ inline glm::vec3 direction_around(const glm::vec3& axis, float c, float u) {
   c = c < -1.0f ? -1.0f : (c > 1.0f ? 1.0f : c);
   const float sin2 = 1.0f - c * c;
   const float sin_theta = std::sqrt(sin2 > 0.0f ? sin2 : 0.0f);
-  const sin_cos phi = sincos_turns(u);  // φ = 2π·u
+  const float phi = two_pi * u;
   glm::vec3 x, y;
   orthonormal_basis(axis, x, y);
-  return glm::normalize(sin_theta * phi.cos * x + sin_theta * phi.sin * y + c * axis);
+  return glm::normalize(sin_theta * std::cos(phi) * x + sin_theta * std::sin(phi) * y + c * axis);
 }
 
 // Uniform on the sphere from u ∈ [0, 1)², density 1/4π.
@@ -94,12 +94,11 @@ struct cosine_lobe {
   }
   float pdf(const glm::vec3& wo, const glm::vec3& wi) const { return eval(wo, wi); }
   phase_sample sample(const glm::vec3& wo, const glm::vec2& u) const {
-    const float r = std::sqrt(u.x);
-    const sin_cos phi = sincos_turns(u.y);  // φ = 2π·u.y
+    const float r = std::sqrt(u.x), phi = two_pi * u.y;
     const float z = std::sqrt(1.0f - u.x > 0.0f ? 1.0f - u.x : 0.0f);
     glm::vec3 x, y;
     orthonormal_basis(n, x, y);
-    const glm::vec3 wi = glm::normalize(r * phi.cos * x + r * phi.sin * y + z * n);
+    const glm::vec3 wi = glm::normalize(r * std::cos(phi) * x + r * std::sin(phi) * y + z * n);
     return {wi, eval(wo, wi)};  // the density at the returned (rounded) direction
   }
 };
