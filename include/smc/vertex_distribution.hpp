@@ -111,11 +111,12 @@ class vertex_distribution {
 
   // A trace direction and where it falls in the leaf's grid.
   struct sample_result {
-    glm::vec3 direction;    // ω_i, unit
-    glm::vec2 st;           // its (s, t) in the leaf's grid
-    std::uint32_t cell;     // its cell
-    float pdf;              // p(ω_i) > 0
-    float lobe_pdf = 0.0f;  // p_lobe(ω_i)
+    glm::vec3 direction;      // ω_i, unit
+    glm::vec2 st;             // its (s, t) in the leaf's grid
+    std::uint32_t cell;       // its cell
+    float pdf;                // p(ω_i) > 0
+    float lobe_pdf = 0.0f;    // p_lobe(ω_i)
+    float cache_pdf = -1.0f;  // p_cache(ω_i) where sample() had it (< 0: not computed)
   };
 
   // The cache form, or, with a table that fits the leaf's shape, the product form. The lobe and
@@ -186,11 +187,13 @@ class vertex_distribution {
   float strategy_defensive() const { return mix_eps_ < 0.0f ? eps_ : mix_eps_; }
   // The strategy's mixture density at a sample (its pdf unless sample_with() was called).
   float strategy_pdf(const sample_result& s) const {
-    return mix_eps_ < 0.0f ? s.pdf : mixture(s.cell, s.lobe_pdf, mix_eps_);
+    return mix_eps_ < 0.0f ? s.pdf : pdf_with(s, mix_eps_);
   }
-  // The mixture density with weight eps at a sample.
+  // The mixture density with weight eps at a sample (no second tree lookup where sample()
+  // already read p_cache there).
   float pdf_with(const sample_result& s, float eps) const {
-    return mixture(s.cell, s.lobe_pdf, eps);
+    if (!(eps < 1.0f)) return s.lobe_pdf;
+    return mix(s.cache_pdf >= 0.0f ? s.cache_pdf : cache_pdf(s.cell), s.lobe_pdf, eps);
   }
   // true: p_cache is the product q_k·Φ_k
   bool product() const { return form_ == vertex_form::product && eps_ < 1.0f; }
@@ -262,18 +265,20 @@ class vertex_distribution {
         const std::uint32_t k = product_cell(ux);
         const glm::vec2 st = sample_cell_st(k, leaf_.shape(), uv);
         const glm::vec3 w = st_to_direction(st);
-        const float lobe = lobe_->pdf(wo_, w);
-        return {w, st, k, mixture(k, lobe), lobe};
+        const float lobe = lobe_->pdf(wo_, w), pc = product_cell_pdf(k);
+        return {w, st, k, mix(pc, lobe, eps_), lobe, pc};
       }
       const auto s = leaf_.sample({ux, u.y, u.z});
       const float lobe = lobe_->pdf(wo_, s.direction);
-      const float p = eps_ > 0.0f ? (1.0f - eps_) * s.pdf + eps_ * lobe : s.pdf;
-      return {s.direction, s.st, s.cell, p, lobe};
+      const float p = eps_ > 0.0f ? mix(s.pdf, lobe, eps_) : s.pdf;
+      return {s.direction, s.st, s.cell, p, lobe, s.pdf};
     }
     const phase_sample ps = lobe_->sample(wo_, uv);
     const glm::vec2 st = direction_to_st(ps.direction);
     const std::uint32_t cell = cell_of(st, leaf_.shape());
-    return {ps.direction, st, cell, mixture(cell, ps.pdf), ps.pdf};
+    if (!(eps_ < 1.0f)) return {ps.direction, st, cell, ps.pdf, ps.pdf};
+    const float pc = cache_pdf(cell);
+    return {ps.direction, st, cell, mix(pc, ps.pdf, eps_), ps.pdf, pc};
   }
 
   // The density sample() draws ω with.
@@ -320,8 +325,13 @@ class vertex_distribution {
   float mixture(std::uint32_t cell, float lobe_pdf) const { return mixture(cell, lobe_pdf, eps_); }
   float mixture(std::uint32_t cell, float lobe_pdf, float eps) const {
     if (!(eps < 1.0f)) return lobe_pdf;
-    const float cache_pdf =
-        form_ == vertex_form::product ? product_cell_pdf(cell) : leaf_.cell_pdf(cell);
+    return mix(cache_pdf(cell), lobe_pdf, eps);
+  }
+  // p_cache of a cell: the product's q_k·Φ_k share or the leaf's own.
+  float cache_pdf(std::uint32_t cell) const {
+    return form_ == vertex_form::product ? product_cell_pdf(cell) : leaf_.cell_pdf(cell);
+  }
+  static float mix(float cache_pdf, float lobe_pdf, float eps) {
     return (1.0f - eps) * cache_pdf + eps * lobe_pdf;
   }
   // q_k·Φ_k (q_k = 1 while the leaf samples uniformly).
