@@ -180,9 +180,10 @@ class partial_sum_tree {
     const std::uint32_t first = (i / B) * B, k = i - first;
     const T* bucket = &leaves_[first];
     if (!(bucket[k] > T(0))) return T(0);
-    T start = T(0);
-    for (std::uint32_t j = 0; j < k; ++j) start = add_up(start, bucket[j]);
-    T end = add_up(start, bucket[k]);
+    // the running prefix from bucket[0] (add_up(0, v) is v exactly: one step fewer)
+    T start = k > 0 ? bucket[0] : T(0);
+    for (std::uint32_t j = 1; j < k; ++j) start = add_up(start, bucket[j]);
+    T end = k > 0 ? add_up(start, bucket[k]) : bucket[0];
     bool last = true;
     for (std::uint32_t j = k + 1; j < B; ++j) last = last && !(bucket[j] > T(0));
     if (last) end = span;  // the last positive leaf also takes the bucket's rounding surplus
@@ -211,9 +212,10 @@ class partial_sum_tree {
     // Inside bucket `node`: the last positive leaf whose prefix is ≤ x.
     const std::uint32_t first = node * B;
     const T* bucket = &leaves_[first];
+    // leaf 0 is taken first whatever its value (x ≥ 0), and add_up(0, v) is v exactly
     std::uint32_t chosen = 0;
-    T base = T(0), end = T(0), prefix = T(0);
-    for (std::uint32_t k = 0; k < B; ++k) {
+    T base = T(0), end = bucket[0], prefix = bucket[0];
+    for (std::uint32_t k = 1; k < B; ++k) {
       const T next = add_up(prefix, bucket[k]);
       const bool take = (bucket[k] > T(0)) & (prefix <= x);
       chosen = take ? k : chosen;
@@ -322,8 +324,9 @@ class partial_sum_tree {
   }
 
   T bucket_sum(std::uint32_t b) const {
-    T s = T(0);
-    for (std::uint32_t k = 0; k < B; ++k) s = add_up(s, leaves_[std::size_t(b) * B + k]);
+    const T* v = &leaves_[std::size_t(b) * B];
+    T s = v[0];  // add_up(0, v) is v exactly
+    for (std::uint32_t k = 1; k < B; ++k) s = add_up(s, v[k]);
     return s;
   }
   // Nodes at level l (level 0: the buckets; level l ≥ 1: one per group).

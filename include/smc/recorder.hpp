@@ -204,11 +204,14 @@ stage_summary merge_stage(radiance_cache<Spectrum>& cache,
   auto apply_range = [&](std::size_t first, std::size_t last, counts& out) {
     if (first >= last) return;
     counts c;  // on this thread's stack: the workers' slots share cache lines
+    auto order = [](entry a, entry b) {
+      return a->key != b->key ? a->key < b->key : a->index < b->index;
+    };
     for (std::size_t t = first; t < last; ++t) {
-      const std::uint32_t n = touched[t];
-      std::sort(sorted.begin() + start[n], sorted.begin() + start[n + 1], [](entry a, entry b) {
-        return a->key != b->key ? a->key < b->key : a->index < b->index;
-      });
+      const auto lo = sorted.begin() + start[touched[t]],
+                 hi = sorted.begin() + start[touched[t] + 1];
+      // one thread's records arrive in path order: most leaves need no sort
+      if (!std::is_sorted(lo, hi, order)) std::sort(lo, hi, order);
     }
     // the leaves' records are contiguous in leaf order: one pass, prefetching ahead. Keys must
     // be unique per path (begin_path): equal (key, index) pairs would make the order, and so
