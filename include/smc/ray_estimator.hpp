@@ -341,24 +341,27 @@ class ray_estimator {
         ++cur_;
         enter(E_ * std::exp(-cur_->sigma_t * length(*cur_, t_start_)));
       }
-      const medium_piece& p = *cur_;
-      if (!(mass_ > 0.0f) || !(p.sigma_t > 0.0f)) return t_start_;
+      if (!(mass_ > 0.0f) || !(cur_->sigma_t > 0.0f)) return t_start_;
       // within the piece: e^{-σ(t - t_start)} = 1 - (m - covered)/(α E)
-      float f = (m - covered_) / (p.albedo * E_);
+      float f = (m - covered_) * inv_alpha_E_;
       f = f > 0.0f ? (f < 1.0f ? f : 1.0f) : 0.0f;
-      const float dt = -log1p_fast(-f) / p.sigma_t;
-      const float len = length(p, t_start_);
-      return t_start_ + (dt < len ? dt : len);
+      const float dt = -log1p_fast(-f) * inv_sigma_;
+      return t_start_ + (dt < len_ ? dt : len_);
     }
 
    private:
+    // a piece's constants, once per piece entered (at() then divides nothing but in log1p)
     void enter(float E_end) {
       E_end_ = E_end;
       mass_ = cur_->albedo * (E_ - E_end_);
+      inv_alpha_E_ = 1.0f / (cur_->albedo * E_);
+      inv_sigma_ = 1.0f / cur_->sigma_t;
+      len_ = length(*cur_, t_start_);
     }
     const medium_piece* cur_;
     const medium_piece* last_;
     float t_start_, W_, E_ = 1.0f, E_end_ = 1.0f, mass_ = 0.0f, covered_ = 0.0f;
+    float inv_alpha_E_ = 0.0f, inv_sigma_ = 0.0f, len_ = 0.0f;
   };
 
   // G'(u) of the segment's control variate, at x = x(u).
