@@ -371,7 +371,11 @@ class render_session {
             const std::size_t pixel = std::size_t(y) * std::size_t(opt_.width) + std::size_t(x);
             smc::pcg32 rng(pass_seed, pixel);  // per pixel and sample: reproducible
             const ray r = camera_.generate(x, y, rng.next_float(), rng.next_float());
-            const std::uint64_t key = pass * sums.size() + pixel;
+            // keys in tile order, so each thread records in increasing key order (the merge's
+            // runs, recorder.hpp); unique per path and independent of the threads
+            const std::uint64_t key = (pass * std::uint64_t(tiles) + std::uint64_t(t)) *
+                                          std::uint64_t(opt_.tile) * std::uint64_t(opt_.tile) +
+                                      std::uint64_t((y - y0) * opt_.tile + (x - x0));
             pixel_guide g = guide;
             g.variance = guided ? variance_[pixel] : 0.0f;
             const glm::dvec3 L(trace(r, rng, local, thread, key, g));

@@ -207,11 +207,21 @@ stage_summary merge_stage(radiance_cache<Spectrum>& cache,
     auto order = [](entry a, entry b) {
       return a->key != b->key ? a->key < b->key : a->index < b->index;
     };
+    // A recorder whose paths were traced in key order holds its records in that order, so a
+    // leaf's records are one sorted run per recorder: one or two runs need only a linear merge.
+    std::vector<entry> scratch;
     for (std::size_t t = first; t < last; ++t) {
       const auto lo = sorted.begin() + start[touched[t]],
                  hi = sorted.begin() + start[touched[t] + 1];
-      // one thread's records arrive in path order: most leaves need no sort
-      if (!std::is_sorted(lo, hi, order)) std::sort(lo, hi, order);
+      const auto mid = std::is_sorted_until(lo, hi, order);
+      if (mid == hi) continue;
+      if (std::is_sorted(mid, hi, order)) {
+        scratch.resize(std::size_t(hi - lo));
+        std::merge(lo, mid, mid, hi, scratch.begin(), order);
+        std::copy(scratch.begin(), scratch.end(), lo);
+      } else {
+        std::sort(lo, hi, order);
+      }
     }
     // the leaves' records are contiguous in leaf order: one pass, prefetching ahead. Keys must
     // be unique per path (begin_path): equal (key, index) pairs would make the order, and so
