@@ -1,6 +1,7 @@
-// Float log1p for the per-segment hot path (ray_estimator.hpp: the inverse CDF of exponential
-// distances): inline, branch-free, no libm call, within 4 ulp of the correctly rounded result
-// on (-1, 1] (tests/test_math.cpp checks it against the double-precision function).
+// Float functions of the hot path, inline and without a libm call (tests/test_math.cpp checks
+// each against the double-precision function): log1p_fast, the inverse CDF of exponential
+// distances (ray_estimator.hpp), branch-free, within 4 ulp of the correctly rounded result on
+// (-1, 1]; atan2_turns, a direction's azimuth (direction.hpp).
 //   log1p(y)   = n·ln 2 + 2·atanh(s), s = (m - 1)/(m + 1), 1 + y = 2^n·m, m ∈ [√½, √2)
 //                (m - 1 is y itself when 1 + y ∈ [√½, √2), so tiny y keep full precision)
 #pragma once
@@ -39,8 +40,9 @@ inline float log1p_fast(float y) {
 
 // The azimuth of (x, y) in turns, atan2(y, x)/2π wrapped into [0, 1) (direction.hpp's s), 0 at
 // the origin: inline, no libm call. The ratio a = min/max of |x|, |y| ∈ [0, 1], reduced to
-// [-tan π/8, tan π/8] around π/4 when above tan π/8, then Cephes' atanf polynomial (relative
-// error about 2e-7), unfolded by octant. Within 1e-7 turns of the exact value (test_math).
+// [-tan π/8, tan π/8] around π/4 when above tan π/8, then an odd polynomial to a⁹ (Cephes'
+// atanf coefficients, relative error about 2e-7), unfolded by octant. Within 1e-7 turns of the
+// exact value (test_math).
 inline float atan2_turns(float y, float x) {
   const float ax = x < 0.0f ? -x : x, ay = y < 0.0f ? -y : y;
   const float hi = ax > ay ? ax : ay, lo = ax > ay ? ay : ax;
