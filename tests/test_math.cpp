@@ -3,9 +3,11 @@
 
 #include <catch2/catch.hpp>
 
+#include <algorithm>
 #include <cmath>
 #include <cstdint>
 #include <cstring>
+#include <limits>
 
 using namespace smc;
 
@@ -60,9 +62,14 @@ TEST_CASE("atan2_turns is within 1e-7 turns of atan2 / 2 pi, in [0, 1)", "[math]
     const float r = std::ldexp(1.0f, int(rng.next_uint() % 40) - 20);
     check(r * std::sin(phi), r * std::cos(phi));
   }
-  // the axes, the diagonals, the reduction's threshold and signed zeros
-  for (float y : {0.0f, -0.0f, 1.0f, -1.0f, 0.41421356f, -0.41421356f, 1e-30f})
-    for (float x : {0.0f, -0.0f, 1.0f, -1.0f, 0.41421356f, -1e-30f}) check(y, x);
+  // the axes, the diagonals, the reduction's threshold, signed zeros, subnormals, the largest
+  // floats and magnitudes far apart
+  const float tiny = std::numeric_limits<float>::denorm_min(),
+              low = std::numeric_limits<float>::min(), big = std::numeric_limits<float>::max();
+  for (float y :
+       {0.0f, -0.0f, 1.0f, -1.0f, 0.41421356f, -0.41421356f, 1e-30f, tiny, -low, big, -big, 1e30f})
+    for (float x : {0.0f, -0.0f, 1.0f, -1.0f, 0.41421356f, -1e-30f, -tiny, low, big, -big, 1e-30f})
+      check(y, x);
   CHECK(in_range);
   CHECK(worst <= 1e-7);
   CHECK(atan2_turns(0.0f, 0.0f) == 0.0f);

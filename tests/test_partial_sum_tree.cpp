@@ -57,7 +57,8 @@ TEMPLATE_TEST_CASE("deferred writes then flush() make the tree set() makes, bit 
                    "[partial_sum_tree]", tree_f1, tree_f4, tree_f8, tree_d4, tree_f3) {
   using T = typename TestType::value_type;
   pcg32 rng(9, 9);
-  for (std::uint32_t n : {1u, 2u, 7u, 33u, 128u, 1000u}) {
+  // up to 2048 leaves: every tree type gets spans wider than 8·K buckets (the bitmap walk)
+  for (std::uint32_t n : {1u, 2u, 7u, 33u, 128u, 1000u, 2048u}) {
     TestType direct(n), deferred(n);
     for (int batch = 0; batch < 300; ++batch) {
       // up to 12 writes, or a batch as large as the tree (every group above rebuilt once)

@@ -26,7 +26,7 @@ radiance_cache_config config() {
 // `stages` stages of `per_stage` paths, path k recorded by thread k % threads; the merge uses
 // merge_threads threads. Returns the final cache.
 radiance_cache<glm::vec3> learn(unsigned threads, unsigned merge_threads, int stages, int per_stage,
-                                bool policy = false) {
+                                bool policy = false, bool descending = false) {
   radiance_cache_config cfg = config();
   cfg.policy.enabled = policy;
   radiance_cache<glm::vec3> cache(cfg);
@@ -37,7 +37,9 @@ radiance_cache<glm::vec3> learn(unsigned threads, unsigned merge_threads, int st
     std::vector<std::thread> pool;
     for (unsigned t = 0; t < threads; ++t)
       pool.emplace_back([&, t] {
-        for (int k = int(t); k < per_stage; k += int(threads)) {
+        for (int i = int(t); i < per_stage; i += int(threads)) {
+          // descending: each recorder's records out of key order (the merge must sort them)
+          const int k = descending ? per_stage - 1 - i : i;
           const std::uint64_t key =
               std::uint64_t(stage) * std::uint64_t(per_stage) + std::uint64_t(k);
           pcg32 rng(key, 3);  // per path: the same numbers whichever thread runs it
@@ -59,7 +61,7 @@ radiance_cache<glm::vec3> learn(unsigned threads, unsigned merge_threads, int st
 
 }  // namespace
 
-TEST_CASE("staged merge: identical caches for 1 and 2 threads (threads)", "[recorder]") {
+TEST_CASE("staged merge: identical caches for 1, 2 and 3 threads (threads)", "[recorder]") {
   const auto one = learn(1, 1, 6, 4000);
   const auto two = learn(2, 2, 6, 4000);
   const auto two_serial_merge = learn(2, 1, 6, 4000);
@@ -67,6 +69,10 @@ TEST_CASE("staged merge: identical caches for 1 and 2 threads (threads)", "[reco
   CHECK(one.stats().records == 6u * 4000u * 2u);
   CHECK(smc_test::same_cache(one, two));
   CHECK(smc_test::same_cache(one, two_serial_merge));
+  // a leaf's records: one sorted run per recorder (merged), three runs or records out of
+  // order (sorted)
+  CHECK(smc_test::same_cache(one, learn(3, 2, 6, 4000)));
+  CHECK(smc_test::same_cache(one, learn(2, 2, 6, 4000, false, true)));
   // with the vertex policy (plain leaves record only their exploring vertices)
   const auto one_p = learn(1, 1, 6, 4000, true), two_p = learn(2, 2, 6, 4000, true);
   CHECK(one_p.stats().records > 0);

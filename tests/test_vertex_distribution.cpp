@@ -54,10 +54,15 @@ struct learned {
 template <typename D>
 void check_control_and_pdf(const D& d, pcg32& rng, int n) {
   smc_test::batch_stat ratio(n), weight(n);
-  std::uint64_t mismatch = 0, control_mismatch = 0;
+  std::uint64_t mismatch = 0, control_mismatch = 0, carried_mismatch = 0;
   for (int i = 0; i < n; ++i) {
     const auto s = d.sample(next3(rng));
     mismatch += !(std::abs(d.pdf(s.direction) - s.pdf) <= 1e-4f * s.pdf);
+    // the p_cache a sample carries is the one a lookup of its cell gives, bit for bit
+    auto looked_up = s;
+    looked_up.cache_pdf = -1.0f;
+    for (float e : {0.1f, 0.5f, 1.0f})
+      carried_mismatch += !(d.pdf_with(s, e) == d.pdf_with(looked_up, e));
     const glm::vec3 g = d.control(s);
     control_mismatch +=
         !(glm::length(d.control(s.direction) - g) <= 1e-4f * (1.0f + glm::length(g)));
@@ -71,6 +76,7 @@ void check_control_and_pdf(const D& d, pcg32& rng, int n) {
   CHECK(std::abs(weight.mean()) <= smc_test::batch_stat::z_threshold * weight.standard_error());
   CHECK(double(mismatch) <= 1e-4 * n);
   CHECK(double(control_mismatch) <= 1e-4 * n);
+  CHECK(carried_mismatch == 0);
 }
 
 // The same tree, and per leaf the same record count, and coefficients, PDF weights (which g̃

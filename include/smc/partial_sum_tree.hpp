@@ -30,6 +30,7 @@
 // with, for every leaf with q > 0. Zero leaves are never drawn while the total is positive.
 #pragma once
 
+#include <algorithm>
 #include <cassert>
 #include <cmath>
 #include <cstdint>
@@ -104,9 +105,10 @@ class partial_sum_tree {
 
   // Sets leaf i and leaves the sums above it to flush(): the written buckets are marked in a
   // bitmap, and flush() rebuilds each group above them once, however many of its members
-  // changed and wherever they are, so a batch of w writes costs at most min(w·K·levels, N)
-  // additions instead of w serial chains. Until flush(), sample(), probability() and total()
-  // must not be called (asserted).
+  // changed and wherever they are: a batch spanning at most 8·K buckets in one sweep of that
+  // span, a wider one in about min(w·K·levels, N) additions for w writes (plus a scan of the
+  // bitmap's words per level), instead of w serial chains. Until flush(), sample(),
+  // probability() and total() must not be called (asserted).
   void set_deferred(std::uint32_t i, T value) {
     assert(i < n_);
     assert(std::isfinite(value) && value >= T(0));
@@ -129,6 +131,7 @@ class partial_sum_tree {
     for (std::uint32_t w = dirty_lo_; w < dirty_hi_; ++w) dirty_[w] = 0;
     dirty_lo_ = ~std::uint32_t(0);
     dirty_hi_ = 0;
+    assert(std::all_of(dirty_.begin(), dirty_.end(), [](std::uint64_t w) { return w == 0; }));
   }
   bool pending() const { return dirty_lo_ < dirty_hi_; }
 

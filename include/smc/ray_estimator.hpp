@@ -31,6 +31,7 @@
 #include <cassert>
 #include <cmath>
 #include <cstdint>
+#include <limits>
 
 namespace smc {
 
@@ -343,25 +344,31 @@ class ray_estimator {
       }
       if (!(mass_ > 0.0f) || !(cur_->sigma_t > 0.0f)) return t_start_;
       // within the piece: e^{-σ(t - t_start)} = 1 - (m - covered)/(α E)
-      float f = (m - covered_) * inv_alpha_E_;
+      float f = over(m - covered_, alpha_E_, inv_alpha_E_);
       f = f > 0.0f ? (f < 1.0f ? f : 1.0f) : 0.0f;
-      const float dt = -log1p_fast(-f) * inv_sigma_;
+      const float dt = over(-log1p_fast(-f), cur_->sigma_t, inv_sigma_);
       return t_start_ + (dt < len_ ? dt : len_);
     }
 
    private:
-    // a piece's constants, once per piece entered (at() then divides nothing but in log1p)
+    // a piece's constants, once per piece entered: at() then divides nothing but in log1p,
+    // except by a subnormal αE or σ, whose reciprocal would overflow
     void enter(float E_end) {
       E_end_ = E_end;
       mass_ = cur_->albedo * (E_ - E_end_);
-      inv_alpha_E_ = 1.0f / (cur_->albedo * E_);
-      inv_sigma_ = 1.0f / cur_->sigma_t;
+      alpha_E_ = cur_->albedo * E_;
+      inv_alpha_E_ = reciprocal(alpha_E_);
+      inv_sigma_ = reciprocal(cur_->sigma_t);
       len_ = length(*cur_, t_start_);
     }
+    static float reciprocal(float x) {
+      return x >= std::numeric_limits<float>::min() ? 1.0f / x : 0.0f;
+    }
+    static float over(float a, float b, float inv_b) { return inv_b > 0.0f ? a * inv_b : a / b; }
     const medium_piece* cur_;
     const medium_piece* last_;
     float t_start_, W_, E_ = 1.0f, E_end_ = 1.0f, mass_ = 0.0f, covered_ = 0.0f;
-    float inv_alpha_E_ = 0.0f, inv_sigma_ = 0.0f, len_ = 0.0f;
+    float alpha_E_ = 0.0f, inv_alpha_E_ = 0.0f, inv_sigma_ = 0.0f, len_ = 0.0f;
   };
 
   // G'(u) of the segment's control variate, at x = x(u).

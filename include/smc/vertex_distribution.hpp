@@ -331,8 +331,8 @@ class vertex_distribution {
   float cache_pdf(std::uint32_t cell) const {
     return form_ == vertex_form::product ? product_cell_pdf(cell) : leaf_.cell_pdf(cell);
   }
-  static float mix(float cache_pdf, float lobe_pdf, float eps) {
-    return (1.0f - eps) * cache_pdf + eps * lobe_pdf;
+  static float mix(float pc, float lobe_pdf, float eps) {
+    return (1.0f - eps) * pc + eps * lobe_pdf;
   }
   // q_k·Φ_k (q_k = 1 while the leaf samples uniformly).
   double product_weight(std::uint32_t k) const {

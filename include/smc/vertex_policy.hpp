@@ -105,7 +105,7 @@ bool policy_terms(const Spectrum& f, const Spectrum& G, const Spectrum& g, float
   using traits = spectrum_traits<Spectrum>;
   constexpr int n = channels_of<Spectrum>;
   const double dens[policy_densities] = {double(p_lobe), double(p_mix), double(p_blend)};
-  const double inv_p = 1.0 / double(p);
+  const double inv_p = p > 0.0f ? 1.0 / double(p) : 0.0;
   bool finite = true;
   for (int s = 0; s < policy_densities; ++s) {
     const double ps = dens[s];
