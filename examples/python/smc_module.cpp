@@ -6,10 +6,14 @@
 
 #include <pybind11/numpy.h>
 #include <pybind11/pybind11.h>
+#include <pybind11/stl.h>
 
+#include <array>
 #include <cstdint>
+#include <fstream>
 #include <stdexcept>
 #include <string>
+#include <utility>
 
 namespace py = pybind11;
 
@@ -32,6 +36,14 @@ farray shaped_like(const py::array& like, py::ssize_t width) {
   std::vector<py::ssize_t> shape(like.shape(), like.shape() + like.ndim() - 1);
   if (width > 0) shape.push_back(width);
   return farray(shape);
+}
+
+// Random numbers must lie in [0, 1) (NaN included in the refusal).
+void require_unit_interval(const farray& u, const char* what) {
+  const float* x = u.data();
+  for (py::ssize_t k = 0; k < u.size(); ++k)
+    if (!(x[k] >= 0.0f && x[k] < 1.0f))
+      throw py::value_error(std::string(what) + ": u must be in [0, 1)");
 }
 
 template <typename F>
@@ -142,10 +154,8 @@ void bind_tree(py::module_& m) {
       .def(
           "sample",
           [](const tree& t, farray u) {
+            require_unit_interval(u, "PartialSumTree.sample");
             const float* x = u.data();
-            for (py::ssize_t k = 0; k < u.size(); ++k)
-              if (!(x[k] >= 0.0f && x[k] < 1.0f))
-                throw py::value_error("PartialSumTree.sample: u must be in [0, 1)");
             uarray leaf(u.request().shape);
             farray p(u.request().shape);
             std::uint32_t* l = leaf.mutable_data();
@@ -160,6 +170,16 @@ void bind_tree(py::module_& m) {
             return py::make_tuple(leaf, p);
           },
           py::arg("u"), "Draws a leaf per u in [0, 1): (leaves, their probabilities).");
+}
+
+// How many of f(0), ..., f(n - 1) are true, called in order without the GIL.
+template <typename F>
+std::size_t count_true(std::size_t n, F&& f) {
+  std::size_t count = 0;
+  without_gil([&] {
+    for (std::size_t i = 0; i < n; ++i) count += f(i) ? 1 : 0;
+  });
+  return count;
 }
 
 // A float vec3 from row i of an (n, 3) array.
@@ -201,11 +221,7 @@ void bind_directional_cache(py::module_& m) {
             if (rows_of(L, 3, "L") != n) throw py::value_error("record: w and L differ in length");
             const float* wd = w.data();
             const float* Ld = L.data();
-            std::size_t accepted = 0;
-            without_gil([&] {
-              for (std::size_t i = 0; i < n; ++i) accepted += c.record(row3(wd, i), row3(Ld, i));
-            });
-            return accepted;
+            return count_true(n, [&](std::size_t i) { return c.record(row3(wd, i), row3(Ld, i)); });
           },
           py::arg("w"), py::arg("L"),
           "Records radiance L (n, 3) arriving from directions w (n, 3), in order; returns how "
@@ -214,10 +230,8 @@ void bind_directional_cache(py::module_& m) {
           "sample",
           [](const cache& c, farray u) {
             const std::size_t n = rows_of(u, 3, "u");
+            require_unit_interval(u, "DirectionalCache.sample");
             const float* ud = u.data();
-            for (py::ssize_t k = 0; k < u.size(); ++k)
-              if (!(ud[k] >= 0.0f && ud[k] < 1.0f))
-                throw py::value_error("DirectionalCache.sample: u must be in [0, 1)");
             farray w = shaped_like(u, 3), p = shaped_like(u, 0);
             uarray cell(std::vector<py::ssize_t>(u.shape(), u.shape() + u.ndim() - 1));
             float* wo = w.mutable_data();
@@ -282,6 +296,111 @@ void bind_directional_cache(py::module_& m) {
       .def("refine", &cache::refine, "Doubles the grid in both directions (each cell in four).");
 }
 
+using radiance = smc::radiance_cache<glm::vec3>;
+
+glm::vec3 vec3_of(const std::array<float, 3>& a) { return {a[0], a[1], a[2]}; }
+
+void bind_radiance_cache(py::module_& m) {
+  py::class_<radiance>(m, "RadianceCache",
+                       "The 5D radiance cache (paper section 4): an octree over the bounds whose "
+                       "leaves are directional caches, refined as records arrive.")
+      .def(py::init([](std::array<float, 3> lower, std::array<float, 3> upper, double threshold,
+                       std::uint32_t max_depth, std::uint32_t max_directional_depth,
+                       double memory_budget_mb) {
+             smc::radiance_cache_config c;
+             c.bounds = smc::aabb{vec3_of(lower), vec3_of(upper)};
+             c.threshold = threshold;
+             c.max_depth = max_depth;
+             c.max_directional_depth = max_directional_depth;
+             if (!(memory_budget_mb > 0.0 && memory_budget_mb < 1e9))
+               throw py::value_error("RadianceCache: memory_budget_mb must be in (0, 1e9)");
+             c.memory_budget = std::size_t(memory_budget_mb * 1048576.0);
+             return radiance(c);  // validates the configuration (ValueError naming the field)
+           }),
+           py::arg("lower") = std::array<float, 3>{-1.0f, -1.0f, -1.0f},
+           py::arg("upper") = std::array<float, 3>{1.0f, 1.0f, 1.0f}, py::arg("threshold") = 128.0,
+           py::arg("max_depth") = 4u, py::arg("max_directional_depth") = 3u,
+           py::arg("memory_budget_mb") = 1024.0)
+      .def(
+          "record",
+          [](radiance& c, farray x, farray w, farray L) {
+            const std::size_t n = rows_of(x, 3, "x");
+            if (rows_of(w, 3, "w") != n || rows_of(L, 3, "L") != n)
+              throw py::value_error("record: x, w and L differ in length");
+            const float* xd = x.data();
+            const float* wd = w.data();
+            const float* Ld = L.data();
+            return count_true(n, [&](std::size_t i) {
+              return c.record<smc::cv_order::linear>(row3(xd, i), row3(wd, i), row3(Ld, i));
+            });
+          },
+          py::arg("x"), py::arg("w"), py::arg("L"),
+          "Records radiance L arriving at points x from directions w (each (n, 3)), in order and "
+          "at once (immediate learning, splits included); returns how many were accepted.")
+      .def(
+          "leaf_at",
+          [](const radiance& c, farray x) {
+            const std::size_t n = rows_of(x, 3, "x");
+            uarray out(std::vector<py::ssize_t>(x.shape(), x.shape() + x.ndim() - 1));
+            const float* xd = x.data();
+            std::uint32_t* o = out.mutable_data();
+            without_gil([&] {
+              for (std::size_t i = 0; i < n; ++i) o[i] = c.leaf_at(row3(xd, i));
+            });
+            return out;
+          },
+          py::arg("x"),
+          "The octree node of the leaf containing each point (clamped into the bounds).")
+      .def(
+          "leaf",
+          [](const radiance& c, std::uint32_t node) {
+            if (!(node < c.tree().node_count() && c.is_leaf(node)))
+              throw py::index_error("RadianceCache.leaf: not a leaf node");
+            return cache(c.leaf(node));
+          },
+          py::arg("node"), "A copy of a leaf's directional cache (a DirectionalCache).")
+      .def("stats",
+           [](const radiance& c) {
+             const smc::radiance_cache_stats s = c.stats();
+             const std::pair<const char*, std::uint64_t> fields[] = {
+                 {"depth", s.depth},
+                 {"nodes", s.nodes},
+                 {"leaves", s.leaves},
+                 {"cells", s.cells},
+                 {"bytes", s.bytes},
+                 {"records", s.records},
+                 {"splits", s.splits},
+                 {"refused_depth", s.refused_depth},
+                 {"refused_budget", s.refused_budget},
+                 {"rejected_records", s.rejected_records},
+                 {"stale_records", s.stale_records},
+                 {"outside_points", s.outside_points},
+                 {"stages", s.stages}};
+             py::dict d;
+             for (const auto& f : fields) d[f.first] = f.second;
+             return d;
+           })
+      .def(
+          "save",
+          [](const radiance& c, const std::string& path) {
+            std::ofstream out(path, std::ios::binary);
+            if (!out) throw py::value_error("RadianceCache.save: cannot open " + path);
+            smc::save(c, out);
+            if (!out) throw py::value_error("RadianceCache.save: writing " + path + " failed");
+          },
+          py::arg("path"), "Writes the cache (docs/robustness.md: the file format).")
+      .def_static(
+          "load",
+          [](const std::string& path, double memory_limit_mb) {
+            std::ifstream in(path, std::ios::binary);
+            if (!in) throw py::value_error("RadianceCache.load: cannot open " + path);
+            return smc::load<glm::vec3>(in, std::size_t(memory_limit_mb * 1048576.0));
+          },
+          py::arg("path"), py::arg("memory_limit_mb") = 1024.0,
+          "Reads a saved cache; a corrupt or hostile file raises ValueError with the library's "
+          "message.");
+}
+
 }  // namespace
 
 PYBIND11_MODULE(smc, m) {
@@ -291,4 +410,13 @@ PYBIND11_MODULE(smc, m) {
   bind_directions(m);
   bind_tree(m);
   bind_directional_cache(m);
+  bind_radiance_cache(m);
+  // the library's errors as Python's: a bad configuration or a corrupt file is a ValueError
+  py::register_exception_translator([](std::exception_ptr p) {
+    try {
+      if (p) std::rethrow_exception(p);
+    } catch (const smc::serialize_error& e) {
+      PyErr_SetString(PyExc_ValueError, e.what());
+    }
+  });
 }
