@@ -30,12 +30,14 @@ std::size_t rows_of(const py::array& a, py::ssize_t width, const char* what) {
   return std::size_t(a.size() / width);
 }
 
-// A new float array of the leading shape of `like` with a last axis of `width` (width 0: no
-// last axis).
-farray shaped_like(const py::array& like, py::ssize_t width) {
+// A new array of the leading shape of `like` with a last axis of `width` (width 0: no last
+// axis).
+template <typename T = float>
+py::array_t<T, py::array::c_style | py::array::forcecast> shaped_like(const py::array& like,
+                                                                      py::ssize_t width) {
   std::vector<py::ssize_t> shape(like.shape(), like.shape() + like.ndim() - 1);
   if (width > 0) shape.push_back(width);
-  return farray(shape);
+  return py::array_t<T, py::array::c_style | py::array::forcecast>(shape);
 }
 
 // Random numbers must lie in [0, 1) (NaN included in the refusal).
@@ -233,7 +235,7 @@ void bind_directional_cache(py::module_& m) {
             require_unit_interval(u, "DirectionalCache.sample");
             const float* ud = u.data();
             farray w = shaped_like(u, 3), p = shaped_like(u, 0);
-            uarray cell(std::vector<py::ssize_t>(u.shape(), u.shape() + u.ndim() - 1));
+            uarray cell = shaped_like<std::uint32_t>(u, 0);
             float* wo = w.mutable_data();
             float* po = p.mutable_data();
             std::uint32_t* co = cell.mutable_data();
@@ -341,7 +343,7 @@ void bind_radiance_cache(py::module_& m) {
           "leaf_at",
           [](const radiance& c, farray x) {
             const std::size_t n = rows_of(x, 3, "x");
-            uarray out(std::vector<py::ssize_t>(x.shape(), x.shape() + x.ndim() - 1));
+            uarray out = shaped_like<std::uint32_t>(x, 0);
             const float* xd = x.data();
             std::uint32_t* o = out.mutable_data();
             without_gil([&] {
