@@ -4,6 +4,15 @@ target_link_libraries(smc-bench-directional PRIVATE smc::smc benchmark::benchmar
 add_executable(smc-bench-estimator bench_estimator.cpp)
 target_link_libraries(smc-bench-estimator PRIVATE smc::smc benchmark::benchmark smc_warnings)
 
+if(TARGET smc_python)  # the module's overhead: Python batches against the C++ loop
+  add_executable(smc-bench-python bench_python.cpp)
+  target_link_libraries(smc-bench-python PRIVATE smc::smc benchmark::benchmark pybind11::embed
+                                                 smc_warnings)
+  target_compile_definitions(smc-bench-python PRIVATE
+    SMC_PYTHON_MODULE_DIR="$<TARGET_FILE_DIR:smc_python>")
+  add_dependencies(smc-bench-python smc_python)
+endif()
+
 add_executable(smc-convergence convergence.cpp)
 target_link_libraries(smc-convergence PRIVATE smc::smc smc_warnings)
 target_include_directories(smc-convergence PRIVATE ${PROJECT_SOURCE_DIR}/tests)

@@ -2,10 +2,8 @@
 // with numpy arrays in and out. Batched calls run one C++ loop with the GIL released; each
 // element is computed by the same library function a C++ caller would use, so the numbers
 // are the C++ numbers.
-#include <smc/smc.hpp>
+#include "bindings.hpp"
 
-#include <pybind11/numpy.h>
-#include <pybind11/pybind11.h>
 #include <pybind11/stl.h>
 
 #include <array>
@@ -15,64 +13,9 @@
 #include <string>
 #include <utility>
 
-namespace py = pybind11;
-
 namespace {
 
-using farray = py::array_t<float, py::array::c_style | py::array::forcecast>;
-using uarray = py::array_t<std::uint32_t, py::array::c_style | py::array::forcecast>;
-
-// The number of rows of an array of shape (..., width); a ValueError otherwise.
-std::size_t rows_of(const py::array& a, py::ssize_t width, const char* what) {
-  if (a.ndim() < 1 || a.shape(a.ndim() - 1) != width)
-    throw py::value_error(std::string(what) + ": the last axis must have length " +
-                          std::to_string(width));
-  return std::size_t(a.size() / width);
-}
-
-// A new array of the leading shape of `like` with a last axis of `width` (width 0: no last
-// axis).
-template <typename T = float>
-py::array_t<T, py::array::c_style | py::array::forcecast> shaped_like(const py::array& like,
-                                                                      py::ssize_t width) {
-  std::vector<py::ssize_t> shape(like.shape(), like.shape() + like.ndim() - 1);
-  if (width > 0) shape.push_back(width);
-  return py::array_t<T, py::array::c_style | py::array::forcecast>(shape);
-}
-
-// Random numbers must lie in [0, 1) (NaN included in the refusal).
-void require_unit_interval(const farray& u, const char* what) {
-  const float* x = u.data();
-  for (py::ssize_t k = 0; k < u.size(); ++k)
-    if (!(x[k] >= 0.0f && x[k] < 1.0f))
-      throw py::value_error(std::string(what) + ": u must be in [0, 1)");
-}
-
-template <typename F>
-void without_gil(F&& f) {
-  py::gil_scoped_release release;
-  f();
-}
-
-// A new array of f applied to each row of `in` (last axis In) into rows of Out floats (Out 0:
-// one float each, no last axis), in one loop without the GIL.
-template <py::ssize_t In, py::ssize_t Out, typename F>
-farray map_rows(const farray& in, const char* what, F&& f) {
-  const std::size_t n = rows_of(in, In, what);
-  farray out = shaped_like(in, Out);
-  const float* src = in.data();
-  float* dst = out.mutable_data();
-  constexpr std::size_t step = Out > 0 ? std::size_t(Out) : 1;
-  without_gil([&] {
-    for (std::size_t i = 0; i < n; ++i) f(src + std::size_t(In) * i, dst + step * i);
-  });
-  return out;
-}
-void put3(float* out, const glm::vec3& v) {
-  out[0] = v.x;
-  out[1] = v.y;
-  out[2] = v.z;
-}
+using namespace smc_python;
 
 using tree = smc::partial_sum_tree<float, 8, 4>;
 using cache = smc::directional_cache<glm::vec3>;
@@ -184,9 +127,6 @@ std::size_t count_true(std::size_t n, F&& f) {
   return count;
 }
 
-// A float vec3 from row i of an (n, 3) array.
-glm::vec3 row3(const float* a, std::size_t i) { return {a[3 * i], a[3 * i + 1], a[3 * i + 2]}; }
-
 // An (H, W) array of value(k) over a leaf's cells (row t, column s).
 template <typename T, typename F>
 py::array_t<T> per_cell(const cache& c, F&& value) {
@@ -196,16 +136,82 @@ py::array_t<T> per_cell(const cache& c, F&& value) {
   return out;
 }
 
+// The vertex policy's uses by name (vertex_policy.hpp).
+const char* use_name(smc::vertex_use u) {
+  switch (u) {
+    case smc::vertex_use::cache:
+      return "cache";
+    case smc::vertex_use::lobe_sampling:
+      return "lobe_sampling";
+    case smc::vertex_use::plain:
+      return "plain";
+    case smc::vertex_use::blend:
+      return "blend";
+  }
+  return "cache";
+}
+
+// The leaf pictures of smc-inspect as data: f(s, t) at the centres of a width x height
+// lat-long raster (s across, t down), in rows of Out floats (Out 0: one float).
+template <py::ssize_t Out, typename F>
+farray lat_long(std::uint32_t width, std::uint32_t height, F&& f) {
+  if (width < 1 || height < 1 || width > 16384 || height > 16384)
+    throw py::value_error("image: width and height must be in [1, 16384]");
+  std::vector<py::ssize_t> shape{py::ssize_t(height), py::ssize_t(width)};
+  if (Out > 0) shape.push_back(Out);
+  farray out(shape);
+  float* o = out.mutable_data();
+  constexpr std::size_t step = Out > 0 ? std::size_t(Out) : 1;
+  without_gil([&] {
+    for (std::uint32_t j = 0; j < height; ++j)
+      for (std::uint32_t i = 0; i < width; ++i)
+        f(glm::vec2{(float(i) + 0.5f) / float(width), (float(j) + 0.5f) / float(height)},
+          o + step * (std::size_t(j) * width + i));
+  });
+  return out;
+}
+
+void bind_leaf_views(py::class_<cache>& c) {
+  c.def(
+       "radiance_image",
+       [](const cache& l, std::uint32_t width, std::uint32_t height) {
+         return lat_long<3>(width, height,
+                            [&l](glm::vec2 st, float* g) { put3(g, l.cached_radiance_at(st)); });
+       },
+       py::arg("width") = 256, py::arg("height") = 128,
+       "g~ on a lat-long raster (height, width, 3): s across, t down (smc-inspect's _g.png).")
+      .def(
+          "pdf_image",
+          [](const cache& l, std::uint32_t width, std::uint32_t height) {
+            return lat_long<0>(width, height, [&l](glm::vec2 st, float* p) {
+              *p = l.pdf(smc::st_to_direction(st)) * smc::four_pi;
+            });
+          },
+          py::arg("width") = 256, py::arg("height") = 128,
+          "p(w)*4pi on the same raster (height, width); 1 is uniform (smc-inspect's _pdf.png).")
+      .def_property_readonly(
+          "policy",
+          [](const cache& l) {
+            py::dict d;
+            d["use"] = use_name(l.choice().use);
+            d["beta"] = l.choice().beta;
+            d["count"] = l.policy().count();
+            return d;
+          },
+          "The leaf's vertex-policy choice (vertex_policy.hpp): use, beta and the estimates it "
+          "learned from.");
+}
+
 void bind_directional_cache(py::module_& m) {
-  py::class_<cache>(m, "DirectionalCache",
-                    "One leaf's directional cache (paper section 4.1): a W x H bilinear B-spline "
-                    "grid g~ of RGB radiance, its PDF tree q_k and record counters.")
-      .def(py::init([](std::uint32_t width, std::uint32_t height) {
-             if (width < 1 || height < 1)
-               throw py::value_error("DirectionalCache: width and height must be >= 1");
-             return cache(smc::grid_shape{width, height});
-           }),
-           py::arg("width") = 2, py::arg("height") = 1)
+  py::class_<cache> cls(m, "DirectionalCache",
+                        "One leaf's directional cache (paper section 4.1): a W x H bilinear "
+                        "B-spline grid g~ of RGB radiance, its PDF tree q_k and record counters.");
+  cls.def(py::init([](std::uint32_t width, std::uint32_t height) {
+            if (width < 1 || height < 1)
+              throw py::value_error("DirectionalCache: width and height must be >= 1");
+            return cache(smc::grid_shape{width, height});
+          }),
+          py::arg("width") = 2, py::arg("height") = 1)
       .def_property_readonly(
           "shape", [](const cache& c) { return py::make_tuple(c.shape().width, c.shape().height); })
       .def_property_readonly("cells", &cache::cells)
@@ -296,58 +302,76 @@ void bind_directional_cache(py::module_& m) {
           },
           "A copy of the per-cell record counters, (H, W).")
       .def("refine", &cache::refine, "Doubles the grid in both directions (each cell in four).");
+  bind_leaf_views(cls);
 }
-
-using radiance = smc::radiance_cache<glm::vec3>;
 
 glm::vec3 vec3_of(const std::array<float, 3>& a) { return {a[0], a[1], a[2]}; }
 
+std::unique_ptr<shared_cache> cache_of(std::array<float, 3> lower, std::array<float, 3> upper,
+                                       double threshold, std::uint32_t max_depth,
+                                       std::uint32_t max_directional_depth, double memory_budget_mb,
+                                       bool policy, bool harmonics) {
+  smc::radiance_cache_config c;
+  c.bounds = smc::aabb{vec3_of(lower), vec3_of(upper)};
+  c.threshold = threshold;
+  c.max_depth = max_depth;
+  c.max_directional_depth = max_directional_depth;
+  if (!(memory_budget_mb > 0.0 && memory_budget_mb < 1e9))
+    throw py::value_error("RadianceCache: memory_budget_mb must be in (0, 1e9)");
+  c.memory_budget = std::size_t(memory_budget_mb * 1048576.0);
+  c.policy.enabled = policy;
+  c.harmonics = harmonics;
+  return std::make_unique<shared_cache>(radiance(c));  // validates (ValueError naming the field)
+}
+
 void bind_radiance_cache(py::module_& m) {
-  py::class_<radiance>(m, "RadianceCache",
-                       "The 5D radiance cache (paper section 4): an octree over the bounds whose "
-                       "leaves are directional caches, refined as records arrive.")
-      .def(py::init([](std::array<float, 3> lower, std::array<float, 3> upper, double threshold,
-                       std::uint32_t max_depth, std::uint32_t max_directional_depth,
-                       double memory_budget_mb) {
-             smc::radiance_cache_config c;
-             c.bounds = smc::aabb{vec3_of(lower), vec3_of(upper)};
-             c.threshold = threshold;
-             c.max_depth = max_depth;
-             c.max_directional_depth = max_directional_depth;
-             if (!(memory_budget_mb > 0.0 && memory_budget_mb < 1e9))
-               throw py::value_error("RadianceCache: memory_budget_mb must be in (0, 1e9)");
-             c.memory_budget = std::size_t(memory_budget_mb * 1048576.0);
-             return radiance(c);  // validates the configuration (ValueError naming the field)
-           }),
-           py::arg("lower") = std::array<float, 3>{-1.0f, -1.0f, -1.0f},
+  py::class_<shared_cache>(m, "RadianceCache",
+                           "The 5D radiance cache (paper section 4): an octree over the bounds "
+                           "whose leaves are directional caches, refined as records arrive. "
+                           "Thread-safe from Python: queries share it, changes take it alone.")
+      .def(py::init(&cache_of), py::arg("lower") = std::array<float, 3>{-1.0f, -1.0f, -1.0f},
            py::arg("upper") = std::array<float, 3>{1.0f, 1.0f, 1.0f}, py::arg("threshold") = 128.0,
            py::arg("max_depth") = 4u, py::arg("max_directional_depth") = 3u,
-           py::arg("memory_budget_mb") = 1024.0)
+           py::arg("memory_budget_mb") = 1024.0, py::arg("policy") = true,
+           py::arg("harmonics") = false)
+      .def_property_readonly("bounds",
+                             [](const shared_cache& s) {
+                               const smc::aabb& b = s.cache.config().bounds;
+                               return py::make_tuple(
+                                   py::make_tuple(b.lower.x, b.lower.y, b.lower.z),
+                                   py::make_tuple(b.upper.x, b.upper.y, b.upper.z));
+                             })
       .def(
           "record",
-          [](radiance& c, farray x, farray w, farray L) {
+          [](shared_cache& s, farray x, farray w, farray L) {
             const std::size_t n = rows_of(x, 3, "x");
             if (rows_of(w, 3, "w") != n || rows_of(L, 3, "L") != n)
               throw py::value_error("record: x, w and L differ in length");
             const float* xd = x.data();
             const float* wd = w.data();
             const float* Ld = L.data();
-            return count_true(n, [&](std::size_t i) {
-              return c.record<smc::cv_order::linear>(row3(xd, i), row3(wd, i), row3(Ld, i));
+            std::size_t accepted = 0;
+            s.change([&] {
+              for (std::size_t i = 0; i < n; ++i)
+                accepted +=
+                    s.cache.record<smc::cv_order::linear>(row3(xd, i), row3(wd, i), row3(Ld, i))
+                        ? 1
+                        : 0;
             });
+            return accepted;
           },
           py::arg("x"), py::arg("w"), py::arg("L"),
           "Records radiance L arriving at points x from directions w (each (n, 3)), in order and "
           "at once (immediate learning, splits included); returns how many were accepted.")
       .def(
           "leaf_at",
-          [](const radiance& c, farray x) {
+          [](const shared_cache& s, farray x) {
             const std::size_t n = rows_of(x, 3, "x");
             uarray out = shaped_like<std::uint32_t>(x, 0);
             const float* xd = x.data();
             std::uint32_t* o = out.mutable_data();
-            without_gil([&] {
-              for (std::size_t i = 0; i < n; ++i) o[i] = c.leaf_at(row3(xd, i));
+            s.read([&] {
+              for (std::size_t i = 0; i < n; ++i) o[i] = s.cache.leaf_at(row3(xd, i));
             });
             return out;
           },
@@ -355,39 +379,84 @@ void bind_radiance_cache(py::module_& m) {
           "The octree node of the leaf containing each point (clamped into the bounds).")
       .def(
           "leaf",
-          [](const radiance& c, std::uint32_t node) {
-            if (!(node < c.tree().node_count() && c.is_leaf(node)))
+          [](const shared_cache& s, std::uint32_t node) {
+            std::shared_lock<std::shared_mutex> hold(s.lock);
+            if (!(node < s.cache.tree().node_count() && s.cache.is_leaf(node)))
               throw py::index_error("RadianceCache.leaf: not a leaf node");
-            return cache(c.leaf(node));
+            return cache(s.cache.leaf(node));
           },
           py::arg("node"), "A copy of a leaf's directional cache (a DirectionalCache).")
+      .def(
+          "depth",
+          [](const shared_cache& s, std::uint32_t node) {
+            std::shared_lock<std::shared_mutex> hold(s.lock);
+            if (!(node < s.cache.tree().node_count()))
+              throw py::index_error("RadianceCache.depth: no such node");
+            return s.cache.tree().depth(node);
+          },
+          py::arg("node"), "A node's octree depth.")
+      .def(
+          "slice",
+          [](const shared_cache& s, const std::string& axis, float value, std::uint32_t size) {
+            if (axis != "x" && axis != "y" && axis != "z")
+              throw py::value_error("RadianceCache.slice: axis must be 'x', 'y' or 'z'");
+            if (size < 1 || size > 16384)
+              throw py::value_error("RadianceCache.slice: size must be in [1, 16384]");
+            const int a = axis[0] - 'x', ua = (a + 1) % 3, va = (a + 2) % 3;
+            uarray leaf({py::ssize_t(size), py::ssize_t(size)}),
+                depth({py::ssize_t(size), py::ssize_t(size)});
+            std::uint32_t* lo = leaf.mutable_data();
+            std::uint32_t* dp = depth.mutable_data();
+            s.read([&] {
+              const smc::aabb& b = s.cache.config().bounds;
+              for (std::uint32_t j = 0; j < size; ++j)
+                for (std::uint32_t i = 0; i < size; ++i) {
+                  glm::vec3 q;
+                  q[a] = value;
+                  q[ua] = b.lower[ua] + (float(i) + 0.5f) / float(size) * b.extent()[ua];
+                  q[va] = b.upper[va] - (float(j) + 0.5f) / float(size) * b.extent()[va];
+                  const std::size_t k = std::size_t(j) * size + i;
+                  lo[k] = s.cache.leaf_at(q);
+                  dp[k] = s.cache.tree().depth(lo[k]);
+                }
+            });
+            py::dict d;
+            d["leaf"] = leaf;
+            d["depth"] = depth;
+            return d;
+          },
+          py::arg("axis") = "z", py::arg("value") = 0.0f, py::arg("size") = 256,
+          "The octree cut by the plane axis = value on a size x size raster (the next axis "
+          "across, the one after it up; smc-inspect's _slice.png): {'leaf': node ids, 'depth': "
+          "their depths}.")
       .def("stats",
-           [](const radiance& c) {
-             const smc::radiance_cache_stats s = c.stats();
+           [](const shared_cache& s) {
+             smc::radiance_cache_stats st;
+             s.read([&] { st = s.cache.stats(); });
              const std::pair<const char*, std::uint64_t> fields[] = {
-                 {"depth", s.depth},
-                 {"nodes", s.nodes},
-                 {"leaves", s.leaves},
-                 {"cells", s.cells},
-                 {"bytes", s.bytes},
-                 {"records", s.records},
-                 {"splits", s.splits},
-                 {"refused_depth", s.refused_depth},
-                 {"refused_budget", s.refused_budget},
-                 {"rejected_records", s.rejected_records},
-                 {"stale_records", s.stale_records},
-                 {"outside_points", s.outside_points},
-                 {"stages", s.stages}};
+                 {"depth", st.depth},
+                 {"nodes", st.nodes},
+                 {"leaves", st.leaves},
+                 {"cells", st.cells},
+                 {"bytes", st.bytes},
+                 {"records", st.records},
+                 {"splits", st.splits},
+                 {"refused_depth", st.refused_depth},
+                 {"refused_budget", st.refused_budget},
+                 {"rejected_records", st.rejected_records},
+                 {"stale_records", st.stale_records},
+                 {"outside_points", st.outside_points},
+                 {"stages", st.stages}};
              py::dict d;
              for (const auto& f : fields) d[f.first] = f.second;
              return d;
            })
       .def(
           "save",
-          [](const radiance& c, const std::string& path) {
+          [](const shared_cache& s, const std::string& path) {
             std::ofstream out(path, std::ios::binary);
             if (!out) throw py::value_error("RadianceCache.save: cannot open " + path);
-            smc::save(c, out);
+            s.read([&] { smc::save(s.cache, out); });
             if (!out) throw py::value_error("RadianceCache.save: writing " + path + " failed");
           },
           py::arg("path"), "Writes the cache (docs/robustness.md: the file format).")
@@ -396,11 +465,31 @@ void bind_radiance_cache(py::module_& m) {
           [](const std::string& path, double memory_limit_mb) {
             std::ifstream in(path, std::ios::binary);
             if (!in) throw py::value_error("RadianceCache.load: cannot open " + path);
-            return smc::load<glm::vec3>(in, std::size_t(memory_limit_mb * 1048576.0));
+            return std::make_unique<shared_cache>(
+                smc::load<glm::vec3>(in, std::size_t(memory_limit_mb * 1048576.0)));
           },
           py::arg("path"), py::arg("memory_limit_mb") = 1024.0,
           "Reads a saved cache; a corrupt or hostile file raises ValueError with the library's "
           "message.");
+}
+
+// pcg32 numbers in C order, as a C++ program draws them (random.hpp).
+void bind_random(py::module_& m) {
+  m.def(
+      "uniform",
+      [](std::vector<py::ssize_t> shape, std::uint64_t seed, std::uint64_t stream) {
+        farray out(shape);
+        float* o = out.mutable_data();
+        const py::ssize_t n = out.size();
+        without_gil([&] {
+          smc::pcg32 rng(seed, stream);
+          for (py::ssize_t k = 0; k < n; ++k) o[k] = rng.next_float();
+        });
+        return out;
+      },
+      py::arg("shape"), py::arg("seed") = 0, py::arg("stream") = 0,
+      "Uniform float32 numbers in [0, 1) of the given shape, filled in C order from "
+      "smc::pcg32(seed, stream).next_float(): the same numbers a C++ program draws.");
 }
 
 }  // namespace
@@ -413,6 +502,8 @@ PYBIND11_MODULE(smc, m) {
   bind_tree(m);
   bind_directional_cache(m);
   bind_radiance_cache(m);
+  bind_random(m);
+  bind_estimators(m);
   // the library's errors as Python's: a bad configuration or a corrupt file is a ValueError
   py::register_exception_translator([](std::exception_ptr p) {
     try {
