@@ -146,6 +146,12 @@ def call():
 )",
            scope);
   py::object call = scope["call"];
+  // the same numbers as the C++ loop, before the timing
+  const py::array_t<float> first = call();
+  if (std::memcmp(first.data(), f.cpp_estimates.data(), n * sizeof(glm::vec3)) != 0) {
+    state.SkipWithError("the Python estimates differ from the C++ ones");
+    return;
+  }
   double seconds = 0;
   for (auto _ : state) {
     const auto t0 = std::chrono::steady_clock::now();
@@ -153,10 +159,6 @@ def call():
     seconds += std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
     benchmark::DoNotOptimize(out.ptr());
   }
-  // the same numbers as the C++ loop
-  const py::array_t<float> last = call();
-  if (std::memcmp(last.data(), f.cpp_estimates.data(), n * sizeof(glm::vec3)) != 0)
-    state.SkipWithError("the Python estimates differ from the C++ ones");
   f.python_ns = seconds * 1e9 / double(state.iterations() * n);
   state.SetItemsProcessed(state.iterations() * std::int64_t(n));
   state.counters["ns_per_vertex"] = f.python_ns;

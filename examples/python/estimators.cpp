@@ -45,12 +45,17 @@ void bind_phases(py::module_& m) {
       .def_static(
           "henyey_greenstein",
           [](float g) {
+            if (!std::isfinite(g))
+              throw py::value_error("Phase.henyey_greenstein: g must be finite");
             return phase{smc::henyey_greenstein(g), "henyey_greenstein"};
           },
           py::arg("g"), "Henyey-Greenstein of mean cosine g (clamped into its valid range).")
       .def_static(
           "double_henyey_greenstein",
           [](float g1, float g2, float w) {
+            if (!std::isfinite(g1) || !std::isfinite(g2) || !(w >= 0.0f && w <= 1.0f))
+              throw py::value_error(
+                  "Phase.double_henyey_greenstein: g1 and g2 must be finite, w in [0, 1]");
             return phase{smc::double_henyey_greenstein(g1, g2, w), "double_henyey_greenstein"};
           },
           py::arg("g1"), py::arg("g2"), py::arg("w"), "w HG(g1) + (1 - w) HG(g2).")
@@ -170,7 +175,11 @@ py::array view_of(py::object self, Member Sample::*member) {
   constexpr py::ssize_t width = std::is_same_v<Member, float> ? 0 : 3;
   std::vector<py::ssize_t> shape = b.lead;
   if (width) shape.push_back(width);
-  if (b.s.empty()) return py::array_t<float>(shape);
+  if (b.s.empty()) {
+    py::array_t<float> none(shape);
+    none.attr("setflags")(py::arg("write") = false);
+    return std::move(none);
+  }
   std::vector<py::ssize_t> strides(shape.size());
   py::ssize_t stride = py::ssize_t(sizeof(Sample));
   if (width) strides.back() = py::ssize_t(sizeof(float));
@@ -312,13 +321,25 @@ void bind_recorders(py::module_& m) {
            py::keep_alive<1, 2>());
   py::class_<staged>(m, "StagedRecorder",
                      "Buffers records during a stage while the cache stays fixed; "
-                     "merge_stage applies them in key order (the result does not depend on how "
-                     "vertices were spread over recorders).")
+                     "merge_stage applies them in key order (with explicit keys the result does "
+                     "not depend on how vertices were spread over recorders and threads).")
       .def(py::init([](shared_cache& c) { return std::make_unique<staged>(c); }), py::arg("cache"),
            py::keep_alive<1, 2>())
-      .def_property_readonly("records", [](const staged& s) { return s.rec.records().size(); })
-      .def_property_readonly("rejected", [](const staged& s) { return s.rec.rejected(); })
-      .def_property_readonly("unkeyed", [](const staged& s) { return s.rec.unkeyed(); })
+      .def_property_readonly("records",
+                             [](staged& s) {
+                               const claim hold(s);
+                               return s.rec.records().size();
+                             })
+      .def_property_readonly("rejected",
+                             [](staged& s) {
+                               const claim hold(s);
+                               return s.rec.rejected();
+                             })
+      .def_property_readonly("unkeyed",
+                             [](staged& s) {
+                               const claim hold(s);
+                               return s.rec.unkeyed();
+                             })
       .def(
           "clear",
           [](staged& r) {
@@ -328,7 +349,10 @@ void bind_recorders(py::module_& m) {
           "Drops this stage's records and keys.");
   m.def(
       "merge_stage",
-      [](shared_cache& c, std::vector<staged*> recorders, unsigned threads) {
+      [](shared_cache& c, std::vector<py::object> objects, unsigned threads) {
+        // the objects (held until the end) keep the recorders alive while the GIL is released
+        std::vector<staged*> recorders;
+        for (const py::object& o : objects) recorders.push_back(&o.cast<staged&>());
         for (std::size_t i = 0; i < recorders.size(); ++i) {
           if (!recorders[i] || recorders[i]->owner != &c)
             throw py::value_error("merge_stage: a recorder of another cache");
@@ -351,7 +375,8 @@ void bind_recorders(py::module_& m) {
         };
         smc::stage_summary s;
         try {
-          c.change([&] { s = smc::merge_stage(c.cache, buffers, threads < 1 ? 1 : threads); });
+          const unsigned tasks = threads < 1 ? 1 : (threads > 64 ? 64 : threads);
+          c.change([&] { s = smc::merge_stage(c.cache, buffers, tasks); });
         } catch (...) {
           give_back();
           throw;
@@ -367,7 +392,7 @@ void bind_recorders(py::module_& m) {
         d["unhinted"] = s.unhinted;
         return d;
       },
-      py::arg("cache"), py::arg("recorders"), py::arg("threads") = 1,
+      py::arg("cache"), py::arg("recorders"), py::arg("threads") = 1,  // threads: 1 to 64
       "The stage boundary (recorder.hpp): applies the recorders' records in (key, index) "
       "order, refines, rebuilds the query snapshot and clears them; returns the summary.");
 }
@@ -403,6 +428,8 @@ farray finish(const estimator<E>& e, const batch<Sample>& b, const farray& L,
         *e.est);
   };
   auto none = [](std::size_t) {};
+  if (keys && !py::isinstance<staged>(recorder))
+    throw py::value_error("finish: keys name paths of a StagedRecorder");
   if (recorder.is_none()) {
     smc::null_recorder rec;
     e.owner->read([&] { run(rec, none); });

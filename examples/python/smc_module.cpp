@@ -9,6 +9,7 @@
 #include <array>
 #include <cstdint>
 #include <fstream>
+#include <optional>
 #include <stdexcept>
 #include <string>
 #include <utility>
@@ -380,19 +381,24 @@ void bind_radiance_cache(py::module_& m) {
       .def(
           "leaf",
           [](const shared_cache& s, std::uint32_t node) {
-            std::shared_lock<std::shared_mutex> hold(s.lock);
-            if (!(node < s.cache.tree().node_count() && s.cache.is_leaf(node)))
-              throw py::index_error("RadianceCache.leaf: not a leaf node");
-            return cache(s.cache.leaf(node));
+            std::optional<cache> copy;
+            s.read([&] {
+              if (node < s.cache.tree().node_count() && s.cache.is_leaf(node))
+                copy.emplace(s.cache.leaf(node));
+            });
+            if (!copy) throw py::index_error("RadianceCache.leaf: not a leaf node");
+            return std::move(*copy);
           },
           py::arg("node"), "A copy of a leaf's directional cache (a DirectionalCache).")
       .def(
           "depth",
           [](const shared_cache& s, std::uint32_t node) {
-            std::shared_lock<std::shared_mutex> hold(s.lock);
-            if (!(node < s.cache.tree().node_count()))
-              throw py::index_error("RadianceCache.depth: no such node");
-            return s.cache.tree().depth(node);
+            std::optional<std::uint32_t> depth;
+            s.read([&] {
+              if (node < s.cache.tree().node_count()) depth = s.cache.tree().depth(node);
+            });
+            if (!depth) throw py::index_error("RadianceCache.depth: no such node");
+            return *depth;
           },
           py::arg("node"), "A node's octree depth.")
       .def(

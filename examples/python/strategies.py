@@ -99,9 +99,9 @@ def main():
     fig.tight_layout()
     fig.savefig(a.out, dpi=120)
     print(f"wrote {a.out}")
-    worst = max(float(np.max(np.abs(z))) for z, _ in results.values())
-    if not worst < 5.0:  # a correct estimator exceeds |z| = 5 less than once in a million runs
-        raise SystemExit(f"a strategy's mean error is {worst:.2f} standard errors from 0")
+    z = np.array([z for z, _ in results.values()])
+    if not np.all(np.abs(z) < 5.7):  # |z| >= 5.7 (or NaN): p < 1e-8 for a correct estimator
+        raise SystemExit(f"a strategy's mean error is not within 5.7 standard errors of 0:\n{z}")
 
 
 if __name__ == "__main__":

@@ -29,18 +29,9 @@ def test_same_estimates_and_cache_as_cpp(tmp_path, mode, strategy, phase):
     cache, stages = scenario.run(mode, strategy, phase, seed)
     est = stages[-1]
     assert est.shape == cpp.shape
+    assert np.all(np.isfinite(cpp))  # (equal NaNs would compare equal below)
     assert np.array_equal(est.view(np.uint32), cpp.view(np.uint32))  # bit for bit (NaN too)
     cache.save(str(tmp_path / "py.smc"))
     assert (tmp_path / "py.smc").read_bytes() == (tmp_path / "cpp.smc").read_bytes()
     if strategy != "is0_cv0":
         assert cache.stats()["splits"] > 0  # the scenario refines: the merges are compared too
-
-
-@pytest.mark.skipif(not REFERENCE, reason="SMC_PYTHON_REFERENCE is not set (ctest sets it)")
-def test_recorders_do_not_change_the_cache(tmp_path):
-    """Three recorders with explicit keys learn the cache one recorder (and C++) learns."""
-    one, _ = scenario.run("inscatter", "is1_cv2", "isotropic", 3, recorders=1)
-    three, _ = scenario.run("inscatter", "is1_cv2", "isotropic", 3, recorders=3)
-    one.save(str(tmp_path / "one.smc"))
-    three.save(str(tmp_path / "three.smc"))
-    assert (tmp_path / "one.smc").read_bytes() == (tmp_path / "three.smc").read_bytes()

@@ -1,14 +1,12 @@
 """The components alone from Python: the direction maps, the partial-sum tree, one leaf's
-directional cache. Statistical checks use fixed seeds and thresholds a correct implementation
-fails less than once in a million runs (z = 5, chi-square at p = 1e-7)."""
+directional cache. Statistical checks use fixed seeds and the thresholds of stats.py."""
 import math
 
 import numpy as np
 import pytest
 
 import smc
-
-Z = 5.0
+from stats import Z, chi2_threshold
 
 
 def uniform_sphere(rng, n):
@@ -16,12 +14,6 @@ def uniform_sphere(rng, n):
     phi = 2.0 * math.pi * rng.random(n)
     r = np.sqrt(np.maximum(0.0, 1.0 - z * z))
     return np.stack([r * np.cos(phi), r * np.sin(phi), z], axis=-1).astype(np.float32)
-
-
-def chi2_threshold(dof, p=1e-7):
-    # Wilson-Hilferty: the chi-square quantile from the normal one (z for p = 1e-7: 5.2)
-    z = 5.2
-    return dof * (1.0 - 2.0 / (9.0 * dof) + z * math.sqrt(2.0 / (9.0 * dof))) ** 3
 
 
 def test_direction_maps_round_trip_and_keep_shapes():

@@ -1,6 +1,6 @@
 """The batched estimators, recorders and phase functions from Python: unbiasedness of every
-strategy (z-tests, fixed seeds, |z| < 5: a correct implementation fails less than once in a
-million runs), the documented views and copies, and the errors."""
+strategy (z-tests with fixed seeds and the thresholds of stats.py), the documented views and
+copies, and the errors."""
 import math
 import threading
 
@@ -9,18 +9,7 @@ import pytest
 
 import scenario
 import smc
-
-Z = 5.0
-
-
-def z_of(samples, exact):
-    """The z-score of the mean of samples (n, ...) against exact, per component."""
-    n = samples.shape[0]
-    err = samples.mean(axis=0) - exact
-    sd = np.sqrt(samples.var(axis=0, ddof=1) / n)
-    # constant samples (an isotropic density): only float rounding may separate them
-    return np.where(sd > 0, err / np.where(sd > 0, sd, 1.0), np.where(np.abs(err) <= 1e-6 * np.abs(exact), 0.0, np.inf))
-
+from stats import Z, z_of
 
 @pytest.mark.parametrize("strategy", smc.STRATEGIES)
 @pytest.mark.parametrize("phase", ["isotropic", "hg"])
@@ -28,10 +17,10 @@ def test_every_strategy_is_unbiased_while_it_learns(strategy, phase):
     # E[L(w_i)] under Phi: 1.5 + E[w_i,z] per unit channel, E[w_i] = -g w_o (forward scattering)
     g = 0.5 if phase == "hg" else 0.0
     seed = 11
-    _, stages = scenario.run("inscatter", strategy, phase, seed, stages=4, n=20000)
+    _, stages = scenario.run("inscatter", strategy, phase, seed, stages=6, n=50000)
     errors = []
     for s, est in enumerate(stages):
-        _, (wo,), _ = scenario.inputs("inscatter", seed, s, 20000)
+        _, (wo,), _ = scenario.inputs("inscatter", seed, s, 50000)
         exact = (1.5 - g * wo[:, 2].astype(np.float64))[:, None] * np.array([1.0, 2.0, 3.0])
         errors.append(est.astype(np.float64) - exact)
     z = z_of(np.concatenate(errors), 0.0)
@@ -41,10 +30,10 @@ def test_every_strategy_is_unbiased_while_it_learns(strategy, phase):
 @pytest.mark.parametrize("strategy", ["is0_cv0", "is1_cv0", "is1_cv2", "is0_cv2"])
 def test_the_step_estimator_is_unbiased(strategy):
     seed = 5
-    _, stages = scenario.run("step", strategy, "isotropic", seed, stages=4, n=20000)
+    _, stages = scenario.run("step", strategy, "isotropic", seed, stages=6, n=50000)
     errors = []
     for s, est in enumerate(stages):
-        _, (d, k_t, k_s), _ = scenario.inputs("step", seed, s, 20000)
+        _, (d, k_t, k_s), _ = scenario.inputs("step", seed, s, 50000)
         behind = scenario.field(d).astype(np.float64)
         exact = k_t[:, None] * behind + k_s[:, None] * np.array([1.5, 3.0, 4.5])
         errors.append(est.astype(np.float64) - exact)
@@ -120,11 +109,13 @@ def test_batches_are_views_and_results_are_owned():
     np.testing.assert_array_equal(d, copy)  # the view outlives the name
     # results are new arrays, owned by Python, of the batch's shape
     assert est_out.shape == (10, 100, 3) and est_out.flags.owndata and est_out.flags.c_contiguous
+    assert np.all(np.isfinite(est_out)) and np.all(np.isfinite(copy))
     # copies are copies: writing one does not change the cache
-    leaf = cache.leaf(int(cache.leaf_at(np.zeros(3, np.float32))))
-    c = leaf.coefficients()
+    node = int(cache.leaf_at(np.zeros(3, np.float32)))
+    c = cache.leaf(node).coefficients()
+    before = c.copy()
     c[...] = 7.0
-    assert not np.array_equal(leaf.coefficients(), c)
+    np.testing.assert_array_equal(cache.leaf(node).coefficients(), before)
     # inputs are not written; other dtypes are converted
     x64 = x.astype(np.float64)
     before = x64.copy()
@@ -173,6 +164,10 @@ def test_bad_input_raises_or_is_counted():
     assert smc.merge_stage(cache, [r1, r2])["records"] == 100
     with pytest.raises(ValueError, match="2\\*\\*63"):
         est.finish(b, L, r1, np.full(100, 2**63, dtype=np.uint64))
+    with pytest.raises(ValueError, match="keys name paths"):
+        est.finish(b, L, None, np.arange(100, dtype=np.uint64))
+    with pytest.raises(ValueError, match="finite"):
+        smc.Phase.henyey_greenstein(float("nan"))
 
 
 def test_threads_share_a_cache_and_learn_what_one_thread_learns(tmp_path):
@@ -246,3 +241,14 @@ def test_one_vertex_and_empty_batches_keep_their_shapes():
         smc.merge_stage(cache, [r])  # the second call began 0, 2, 4, ... again
     with pytest.raises(ValueError, match="listed twice"):
         smc.merge_stage(cache, [r, r])
+
+
+def test_recorders_do_not_change_the_cache(tmp_path):
+    """Three recorders with explicit keys learn the cache one recorder with automatic keys
+    learns (the same order of keys)."""
+    one, _ = scenario.run("inscatter", "is1_cv2", "isotropic", 3, recorders=1)
+    three, _ = scenario.run("inscatter", "is1_cv2", "isotropic", 3, recorders=3)
+    assert one.stats()["splits"] > 0
+    one.save(str(tmp_path / "one.smc"))
+    three.save(str(tmp_path / "three.smc"))
+    assert (tmp_path / "one.smc").read_bytes() == (tmp_path / "three.smc").read_bytes()
