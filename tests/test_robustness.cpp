@@ -125,6 +125,19 @@ TEST_CASE("positions outside, on faces and corners, and NaN", "[robustness]") {
   CHECK_FALSE(cache.record<cv_order::linear>({kNaN, 0, 0}, {0, 0, 1}, glm::vec3(1.0f)));
   CHECK_FALSE(cache.record<cv_order::linear>({kInf, 0, 0}, {0, 0, 1}, glm::vec3(1.0f)));
   CHECK(cache.stats().rejected_records == rejected + 2);
+  // an estimate begun at a NaN position: its record is rejected by either recorder, though its
+  // query was clamped into a leaf and carries that leaf's hint
+  const auto s = est.begin({kNaN, 0, 0}, {0, 0, 1}, iso, {0.3f, 0.3f, 0.3f});
+  REQUIRE(s.hint);
+  const auto records = cache.stats().records;
+  est.finish(s, glm::vec3(1.0f), rec);
+  CHECK(cache.stats().records == records);
+  CHECK(cache.stats().rejected_records == rejected + 3);
+  std::vector<staged_recorder<glm::vec3>> staged(1, staged_recorder<glm::vec3>(cache));
+  staged[0].begin_path(0);
+  est.finish(s, glm::vec3(1.0f), staged[0]);
+  CHECK(staged[0].records().empty());
+  CHECK(staged[0].rejected() == 1);
 }
 
 TEST_CASE("extreme but valid configurations", "[robustness]") {

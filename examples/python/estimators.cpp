@@ -165,6 +165,7 @@ struct batch {
   std::vector<Sample> s;
   std::vector<py::ssize_t> lead;  // the leading shape of the inputs
   const void* maker;              // the estimator that began it
+  bool recorded = false;          // finished into a recorder (a second time would record twice)
 };
 
 // A read-only numpy view of one member of every sample (width 0: a float, else a vec3), of the
@@ -399,18 +400,27 @@ void bind_recorders(py::module_& m) {
 
 // ---- finish: value and record for every sample, in order ----
 
+// The leading shape of an (..., width) array.
+std::vector<py::ssize_t> lead_of(const py::array& a) {
+  return std::vector<py::ssize_t>(a.shape(), a.shape() + a.ndim() - 1);
+}
+
 using keys_array = py::array_t<std::uint64_t, py::array::c_style | py::array::forcecast>;
 
 // Estimates (..., 3) for the traced L of each sample of b, each record going to `recorder`
 // (None: the estimate alone), with the lock the recorder needs.
 template <template <typename> class E, typename Sample>
-farray finish(const estimator<E>& e, const batch<Sample>& b, const farray& L,
-              const py::object& recorder, const std::optional<keys_array>& keys) {
+farray finish(const estimator<E>& e, batch<Sample>& b, const farray& L, const py::object& recorder,
+              const std::optional<keys_array>& keys) {
   if (b.maker != &e) throw py::value_error("finish: a batch this estimator did not begin");
-  if (rows_of(L, 3, "L") != b.s.size())
-    throw py::value_error("finish: L and the batch differ in length");
+  if (!(rows_of(L, 3, "L") == b.s.size() && lead_of(L) == b.lead))
+    throw py::value_error("finish: L must have the batch's shape plus a last axis of 3");
   if (keys && std::size_t(keys->size()) != b.s.size())
     throw py::value_error("finish: keys and the batch differ in length");
+  if (!recorder.is_none() && b.recorded)
+    throw py::value_error(
+        "finish: this batch was recorded already (recording it again would learn it twice; "
+        "recorder=None gives its estimates again)");
   std::vector<py::ssize_t> shape = b.lead;
   shape.push_back(3);
   farray out(shape);
@@ -449,12 +459,8 @@ farray finish(const estimator<E>& e, const batch<Sample>& b, const farray& L,
   } else {
     throw py::type_error("finish: recorder must be None, an ImmediateRecorder or a StagedRecorder");
   }
+  if (!recorder.is_none()) b.recorded = true;
   return out;
-}
-
-// The leading shape of an (..., width) array.
-std::vector<py::ssize_t> lead_of(const py::array& a) {
-  return std::vector<py::ssize_t>(a.shape(), a.shape() + a.ndim() - 1);
 }
 
 // A batch of e's samples begin(estimator, phase, i) for i < n, under the cache's shared lock.
@@ -476,12 +482,33 @@ std::unique_ptr<batch<Sample>> begin_batch(const estimator<E>& e, const py::arra
 }
 
 // Binds finish(batch, L, recorder=None, keys=None) for the estimator class c.
+// Path keys as uint64: integers in [0, 2^63) (floats would be truncated into each other).
+std::optional<keys_array> keys_of(const py::object& keys) {
+  if (keys.is_none()) return std::nullopt;
+  const py::array a = py::array::ensure(keys);
+  const char kind = a ? a.dtype().kind() : 'O';
+  if (kind != 'i' && kind != 'u')
+    throw py::value_error("finish: keys must be an integer array (uint64 path keys)");
+  if (kind == 'i') {
+    const py::array_t<std::int64_t, py::array::c_style | py::array::forcecast> k(a);
+    for (py::ssize_t i = 0; i < k.size(); ++i)
+      if (k.data()[i] < 0) throw py::value_error("finish: keys must be >= 0");
+  }
+  return keys_array(a);
+}
+
+// Binds finish(batch, L, recorder=None, keys=None) for the estimator class c.
 template <typename Batch, typename Estimator>
-void def_finish(py::class_<Estimator>& c, const char* doc) {
+void def_finish(py::class_<Estimator>& c, const char* batch_name, const char* doc) {
   c.def(
       "finish",
-      [](const Estimator& e, const Batch& b, farray L, py::object recorder,
-         std::optional<keys_array> keys) { return finish(e, b, L, recorder, keys); },
+      [batch_name](const Estimator& e, const py::object& batch, farray L, py::object recorder,
+                   py::object keys) {
+        if (!py::isinstance<Batch>(batch))
+          throw py::type_error(std::string("finish: batch must be a ") + batch_name +
+                               " of this estimator's begin");
+        return finish(e, batch.cast<Batch&>(), L, recorder, keys_of(keys));
+      },
       py::arg("batch"), py::arg("L"), py::arg("recorder") = py::none(),
       py::arg("keys") = py::none(), doc);
 }
@@ -515,8 +542,9 @@ void bind_inscatter(py::module_& m) {
           "begin",
           [](const est& e, farray x, farray wo, const phase& ph, farray u) {
             const std::size_t n = rows_of(x, 3, "x");
-            if (rows_of(wo, 3, "wo") != n || rows_of(u, 3, "u") != n)
-              throw py::value_error("begin: x, wo and u differ in length");
+            if (rows_of(wo, 3, "wo") != n || rows_of(u, 3, "u") != n || lead_of(wo) != lead_of(x) ||
+                lead_of(u) != lead_of(x))
+              throw py::value_error("begin: x, wo and u must have the same leading shape");
             require_unit_interval(u, "InscatterEstimator.begin");
             const float* xd = x.data();
             const float* wd = wo.data();
@@ -530,7 +558,7 @@ void bind_inscatter(py::module_& m) {
           "Begins a vertex per row of x (..., 3), w_o (..., 3, toward the previous vertex) and "
           "u (..., 3) in [0, 1): a VertexBatch.");
   def_finish<vertex_batch>(
-      cls,
+      cls, "VertexBatch",
       "The estimates (..., 3) for the radiance L (..., 3) traced along batch.direction; each "
       "record goes to the recorder (None: the estimates alone). With a StagedRecorder, vertex i "
       "belongs to path keys[i] (continuing the recorder's current path if equal; None: a new "
@@ -555,14 +583,23 @@ void bind_step(py::module_& m) {
           [](const est& e, farray x, farray dir, farray k_t, farray k_s, const phase& ph,
              farray u) {
             const std::size_t n = rows_of(x, 3, "x");
+            // k_t and k_s: one per step, or one for all (a scalar)
+            auto per_step = [&](const farray& k) {
+              return k.size() == 1 ? std::size_t(0) : std::size_t(1);
+            };
+            const std::size_t st = per_step(k_t), ss = per_step(k_s);
             if (rows_of(dir, 3, "dir") != n || rows_of(u, 4, "u") != n ||
-                std::size_t(k_t.size()) != n || std::size_t(k_s.size()) != n)
-              throw py::value_error("begin: x, dir, k_t, k_s and u differ in length");
+                lead_of(dir) != lead_of(x) || lead_of(u) != lead_of(x) ||
+                (st && std::size_t(k_t.size()) != n) || (ss && std::size_t(k_s.size()) != n))
+              throw py::value_error(
+                  "begin: x, dir and u must have the same leading shape, k_t and k_s one value "
+                  "per step or one for all");
             require_unit_interval(u, "StepEstimator.begin");
             const float* kt = k_t.data();
             const float* ks = k_s.data();
             for (std::size_t i = 0; i < n; ++i)
-              if (!(kt[i] >= 0.0f && ks[i] >= 0.0f && std::isfinite(kt[i]) && std::isfinite(ks[i])))
+              if (!(kt[st * i] >= 0.0f && ks[ss * i] >= 0.0f && std::isfinite(kt[st * i]) &&
+                    std::isfinite(ks[ss * i])))
                 throw py::value_error("StepEstimator.begin: k_t and k_s must be finite and >= 0");
             const float* xd = x.data();
             const float* dd = dir.data();
@@ -570,7 +607,7 @@ void bind_step(py::module_& m) {
             return begin_batch<smc::step_sample<spectrum>>(
                 e, x, n, ph, [&](const auto& one, const auto& f, std::size_t i) {
                   const float* r = ud + 4 * i;
-                  return one.begin(row3(xd, i), row3(dd, i), kt[i], ks[i], f,
+                  return one.begin(row3(xd, i), row3(dd, i), kt[st * i], ks[ss * i], f,
                                    glm::vec4(r[0], r[1], r[2], r[3]));
                 });
           },
@@ -578,7 +615,7 @@ void bind_step(py::module_& m) {
           py::arg("u"), py::keep_alive<0, 1>(),
           "Begins a step per row of x (..., 3), the ray direction (..., 3), k_t and k_s (...) "
           "and u (..., 4) in [0, 1) (u[..., 0] picks the branch): a StepBatch.");
-  def_finish<step_batch>(cls,
+  def_finish<step_batch>(cls, "StepBatch",
                          "The estimates for L traced along batch.direction (behind the step where "
                          "not scattered); records as InscatterEstimator.finish.");
 }

@@ -92,8 +92,8 @@ def main():
         ax.semilogy(np.arange(a.stages), var, marker="o", ms=3, label=strategy)
     ax.set_xlabel("stage (the cache learned from the stages before)")
     ax.set_ylabel("variance of one vertex's estimate")
-    name = f"Henyey-Greenstein g = {a.g}" if a.g else "isotropic"
-    ax.set_title(f"The paper's strategies on a sky with a sun ({name} phase)")
+    name = f"HG g = {a.g}" if a.g else "isotropic"
+    ax.set_title(f"The paper's strategies, a sky with a sun ({name})")
     ax.legend(ncol=2)
     ax.grid(True, which="both", alpha=0.3)
     fig.tight_layout()

@@ -210,9 +210,11 @@ class radiance_cache {
   // record goes to the hinted cell with the hinted g̃, without a lookup (a hint of another
   // shape, or of a cell the leaf does not have, is ignored: x is looked up); with a residual,
   // that goes to the leaf's residual moment. Returns false if rejected (counted: non-finite L
-  // or g̃; without a usable hint, a bad direction or a NaN position).
+  // or g̃, a non-finite position; without a usable hint, a bad direction).
   template <cv_order Order>
   bool record(const cache_record<Spectrum>& r) {
+    // a NaN position has no leaf, whatever hint its query clamped it to (docs/robustness.md)
+    if (!finite_position(r.position)) return reject();
     index n = r.hint ? r.hint->leaf : index(0);
     std::uint32_t cell = 0;
     Spectrum before{};
@@ -223,7 +225,6 @@ class radiance_cache {
       if (!tree_.payload(n).record_in_cell(cell, r.radiance, r.hint->cached_radiance))
         return reject();
     } else {
-      if (!finite_position(r.position)) return reject();
       n = tree_.locate(r.position).leaf;
       if (config_.harmonics) {  // the snapshot follows the changed cell (refresh_leaf)
         cell = cell_of_direction(r.direction, tree_.payload(n).shape());

@@ -97,6 +97,7 @@ class alignas(64) staged_recorder {
       ++unkeyed_;
       return;
     }
+    if (!is_finite(r.position)) return reject();  // no leaf, whatever its query's hint
     if (!r.hint && !cache_) {
       ++rejected_;
       ++unhinted_;

@@ -27,6 +27,15 @@ def test_every_strategy_is_unbiased_while_it_learns(strategy, phase):
     assert np.all(np.abs(z) < Z), z
 
 
+def test_the_step_estimator_takes_scalar_k():
+    cache = smc.RadianceCache()
+    est = smc.StepEstimator(cache, "is0_cv0")
+    x, (d, _, _), u = scenario.inputs("step", 1, 0, 100)
+    b = est.begin(x, d, 0.5, 0.25, smc.Phase.isotropic(), u)
+    np.testing.assert_array_equal(b.k_t, np.full(100, 0.5, np.float32))
+    np.testing.assert_array_equal(b.k_s, np.full(100, 0.25, np.float32))
+
+
 @pytest.mark.parametrize("strategy", ["is0_cv0", "is1_cv0", "is1_cv2", "is0_cv2"])
 def test_the_step_estimator_is_unbiased(strategy):
     seed = 5
@@ -133,8 +142,10 @@ def test_bad_input_raises_or_is_counted():
     ph = smc.Phase.isotropic()
     with pytest.raises(ValueError, match=r"\[0, 1\)"):
         est.begin(x, wo, ph, u + 1.0)
-    with pytest.raises(ValueError, match="differ in length"):
+    with pytest.raises(ValueError, match="same leading shape"):
         est.begin(x, wo[:50], ph, u)
+    with pytest.raises(ValueError, match="same leading shape"):
+        est.begin(x.reshape(10, 10, 3), wo.reshape(10, 10, 3), ph, u)
     b = est.begin(x, wo, ph, u)
     with pytest.raises(ValueError, match="did not begin"):
         smc.InscatterEstimator(cache, "is1_cv2").finish(b, scenario.field(b.direction))
@@ -163,7 +174,27 @@ def test_bad_input_raises_or_is_counted():
     r2.clear()
     assert smc.merge_stage(cache, [r1, r2])["records"] == 100
     with pytest.raises(ValueError, match="2\\*\\*63"):
-        est.finish(b, L, r1, np.full(100, 2**63, dtype=np.uint64))
+        est.finish(est.begin(x, wo, ph, u), L, r1, np.full(100, 2**63, dtype=np.uint64))
+    with pytest.raises(ValueError, match="integer"):
+        est.finish(est.begin(x, wo, ph, u), L, r1, np.arange(100) + 0.5)
+    with pytest.raises(ValueError, match=">= 0"):
+        est.finish(est.begin(x, wo, ph, u), L, r1, -np.ones(100, dtype=np.int64))
+    with pytest.raises(TypeError, match="VertexBatch"):
+        est.finish("a batch", L)
+    # a batch is recorded once; its estimates may be asked for again
+    b2 = est.begin(x, wo, ph, u)
+    first = est.finish(b2, L, smc.StagedRecorder(cache))
+    with pytest.raises(ValueError, match="recorded already"):
+        est.finish(b2, L, smc.StagedRecorder(cache))
+    np.testing.assert_array_equal(est.finish(b2, L), first)
+    # a NaN point: its query is clamped into a leaf and counted, its record rejected and counted
+    xn = x.copy()
+    xn[:5, 0] = np.nan
+    rn = smc.StagedRecorder(cache)
+    outside = cache.stats()["outside_points"]
+    out = est.finish(est.begin(xn, wo, ph, u), scenario.field(wo), rn)
+    assert np.all(np.isfinite(out)) and rn.rejected == 5 and rn.records == 95
+    assert cache.stats()["outside_points"] == outside + 5
     with pytest.raises(ValueError, match="keys name paths"):
         est.finish(b, L, None, np.arange(100, dtype=np.uint64))
     with pytest.raises(ValueError, match="finite"):
