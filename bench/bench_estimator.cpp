@@ -10,6 +10,8 @@
 #include "smc/random.hpp"
 #include "smc/ray_estimator.hpp"
 
+#include "trained_cache.hpp"
+
 #include <benchmark/benchmark.h>
 
 #include <glm/geometric.hpp>
@@ -20,40 +22,9 @@
 namespace {
 
 using namespace smc;
-
-glm::vec3 field(const glm::vec3& w) {
-  return glm::vec3(1.0f + 0.5f * w.x, 0.6f + 0.3f * w.z * w.z, 0.3f);
-}
-
-// Points in the region [-1, -1 + 2^-d·2]^3·…: one depth-d leaf's box and its neighbours.
-glm::vec3 region_point(pcg32& rng, float size) {
-  return glm::vec3(-1.0f) + size * glm::vec3(rng.next_float(), rng.next_float(), rng.next_float());
-}
-
-// A cache refined down to depth d around the (-1, -1, -1) corner; the vertex policy off (the
-// strategy's own vertex) unless asked for.
-radiance_cache<glm::vec3> trained_cache(std::uint32_t depth, bool policy = false) {
-  radiance_cache_config c = radiance_cache_config::paper();  // no directional cap
-  c.threshold = 4.0;
-  c.max_depth = depth;
-  c.policy.enabled = policy;
-  radiance_cache<glm::vec3> cache(c);
-  const inscatter_estimator<is1_cv2> est(cache);
-  immediate_recorder<> rec(cache);
-  const isotropic_phase iso;
-  pcg32 rng(1, 1);
-  const float size = 2.0f / float(1u << depth) * 2.0f;  // 2 × 2 × 2 leaves of depth d
-  while (true) {
-    for (int i = 0; i < 100000; ++i) {
-      const auto s = est.begin(region_point(rng, size), {0, 0, 1}, iso,
-                               {rng.next_float(), rng.next_float(), rng.next_float()});
-      est.finish(s, field(s.direction()), rec);
-    }
-    const auto leaf = cache.leaf_at(glm::vec3(-1.0f) + 0.5f * size);
-    if (cache.tree().depth(leaf) >= depth) break;
-  }
-  return cache;
-}
+using smc_bench::field;
+using smc_bench::region_point;
+using smc_bench::trained_cache;
 
 template <typename Strategy>
 void BM_inscatter_vertex(benchmark::State& state) {

@@ -1,12 +1,14 @@
 // The Python module's overhead (docs/python.md, "Cost"): batched begin + finish of 10^5
 // in-scatter vertices from Python (smc.InscatterEstimator, one call each) against the same
 // C++ loop, in one process and one run. Both read the same cache (learned here, loaded by
-// Python from its file), the same inputs (smc.uniform's pcg32 streams) and the same radiance,
-// record into a staged recorder (one path per vertex) and clear it; their estimates are
-// compared bit for bit before timing.
+// Python from its file; smc-bench-estimator's), the same inputs (smc.uniform's pcg32 streams) and
+// the same radiance, record into a staged recorder (one path per vertex) and clear it; their
+// estimates are compared bit for bit before timing.
 //
 //   build/release/bench/smc-bench-python --benchmark_out=py.json --benchmark_out_format=json
 #include "smc/smc.hpp"
+
+#include "trained_cache.hpp"
 
 #include <benchmark/benchmark.h>
 #include <pybind11/embed.h>
@@ -24,12 +26,10 @@ namespace py = pybind11;
 
 namespace {
 
+using smc_bench::field;
+
 constexpr std::size_t n = 100000;   // vertices per call
 constexpr std::uint32_t depth = 4;  // 512-cell leaves, as smc-bench-estimator's staged vertex
-
-glm::vec3 field(const glm::vec3& w) {
-  return glm::vec3(1.0f + 0.5f * w.x, 0.6f + 0.3f * w.z * w.z, 0.3f);
-}
 
 // n rows of 3 numbers from pcg32(seed, stream) in C order (smc.uniform).
 std::vector<glm::vec3> uniform3(std::uint64_t seed, std::uint64_t stream) {
@@ -40,31 +40,8 @@ std::vector<glm::vec3> uniform3(std::uint64_t seed, std::uint64_t stream) {
   return u;
 }
 
-// The region of 2 × 2 × 2 depth-4 leaves at the (-1, -1, -1) corner, learned by immediate
-// records until they are refined (smc-bench-estimator's trained cache).
-smc::radiance_cache<glm::vec3> trained_cache() {
-  smc::radiance_cache_config c = smc::radiance_cache_config::paper();
-  c.threshold = 4.0;
-  c.max_depth = depth;
-  c.policy.enabled = false;
-  smc::radiance_cache<glm::vec3> cache(c);
-  const smc::inscatter_estimator<smc::is1_cv2> est(cache);
-  smc::immediate_recorder<> rec(cache);
-  smc::pcg32 rng(1, 1);
-  const float size = 4.0f / float(1u << depth);
-  while (cache.tree().depth(cache.leaf_at(glm::vec3(-1.0f + 0.5f * size))) < depth)
-    for (int i = 0; i < 100000; ++i) {
-      const glm::vec3 x =
-          glm::vec3(-1.0f) + size * glm::vec3(rng.next_float(), rng.next_float(), rng.next_float());
-      const auto s = est.begin(x, {0, 0, 1}, smc::isotropic_phase{},
-                               {rng.next_float(), rng.next_float(), rng.next_float()});
-      est.finish(s, field(s.direction()), rec);
-    }
-  return cache;
-}
-
 struct fixture {
-  smc::radiance_cache<glm::vec3> cache = trained_cache();
+  smc::radiance_cache<glm::vec3> cache = smc_bench::trained_cache(depth);
   std::vector<glm::vec3> x, wo, u, L;
   std::vector<glm::vec3> cpp_estimates;
   std::string path = (std::filesystem::temp_directory_path() / "smc-bench-python.smc").string();

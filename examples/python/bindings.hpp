@@ -31,12 +31,24 @@ inline std::size_t rows_of(const py::array& a, py::ssize_t width, const char* wh
   return std::size_t(a.size() / width);
 }
 
+// The leading shape of an (..., width) array: all axes but the last.
+inline std::vector<py::ssize_t> lead_of(const py::array& a) {
+  return std::vector<py::ssize_t>(a.shape(), a.shape() + a.ndim() - 1);
+}
+
+// Requires a to be of shape lead + (width,); a ValueError with `message` otherwise.
+inline void require_rows(const py::array& a, py::ssize_t width,
+                         const std::vector<py::ssize_t>& lead, const char* message) {
+  if (!(a.ndim() >= 1 && a.shape(a.ndim() - 1) == width && lead_of(a) == lead))
+    throw py::value_error(message);
+}
+
 // A new array of the leading shape of `like` with a last axis of `width` (width 0: no last
 // axis).
 template <typename T = float>
 py::array_t<T, py::array::c_style | py::array::forcecast> shaped_like(const py::array& like,
                                                                       py::ssize_t width) {
-  std::vector<py::ssize_t> shape(like.shape(), like.shape() + like.ndim() - 1);
+  std::vector<py::ssize_t> shape = lead_of(like);
   if (width > 0) shape.push_back(width);
   return py::array_t<T, py::array::c_style | py::array::forcecast>(shape);
 }

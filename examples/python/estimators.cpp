@@ -133,6 +133,11 @@ using inscatter = smc::inscatter_estimator<S, spectrum>;
 template <typename S>
 using step = smc::step_estimator<S, spectrum>;
 
+// The strategies' names (strategy.hpp), in the order of `six`.
+const char* const strategy_names[] = {smc::is0_cv0::name(), smc::is0_cv1::name(),
+                                      smc::is0_cv2::name(), smc::is1_cv0::name(),
+                                      smc::is1_cv1::name(), smc::is1_cv2::name()};
+
 // An estimator of one strategy, chosen by name, over a Python cache.
 template <template <typename> class E>
 struct estimator {
@@ -152,9 +157,11 @@ std::unique_ptr<estimator<E>> estimator_of(shared_cache& c, const std::string& n
     e->est.emplace(std::in_place_type<E<S>>, make(s));
     e->strategy = S::name();
   });
-  if (!known)
-    throw py::value_error("unknown strategy '" + name +
-                          "' (mc, is0_cv0, is0_cv1, is0_cv2, is1_cv0, is1_cv1, is1_cv2)");
+  if (!known) {
+    std::string all = "mc";
+    for (const char* n : strategy_names) all += std::string(", ") + n;
+    throw py::value_error("unknown strategy '" + name + "' (" + all + ")");
+  }
   return e;
 }
 
@@ -266,16 +273,17 @@ struct staged {
   // Automatic keys have the top bit set, explicit ones must not: they never meet.
   static constexpr std::uint64_t automatic = std::uint64_t(1) << 63;
 
-  // Element i's path: keys[i] (continuing the current path if equal), or a new automatic key
-  // (unique in the cache: one counter for all its recorders).
-  void enter(const std::uint64_t* k, std::size_t i) {
+  // Element i's path: keys[i] (continuing the current path if equal), or the automatic key
+  // first + i (first: a block the call reserved from the cache's one counter, so recorders
+  // never share a key).
+  void enter(const std::uint64_t* k, std::uint64_t first, std::size_t i) {
     std::uint64_t key;
     if (k) {
       key = k[i];
       if (current && *current == key) return;
       keys.push_back(key);
     } else {
-      key = automatic | owner->next_key++;
+      key = automatic | (first + i);
     }
     rec.begin_path(key);
     current = key;
@@ -355,7 +363,7 @@ void bind_recorders(py::module_& m) {
         std::vector<staged*> recorders;
         for (const py::object& o : objects) recorders.push_back(&o.cast<staged&>());
         for (std::size_t i = 0; i < recorders.size(); ++i) {
-          if (!recorders[i] || recorders[i]->owner != &c)
+          if (recorders[i]->owner != &c)
             throw py::value_error("merge_stage: a recorder of another cache");
           if (std::find(recorders.begin(), recorders.begin() + i, recorders[i]) !=
               recorders.begin() + i)
@@ -400,11 +408,6 @@ void bind_recorders(py::module_& m) {
 
 // ---- finish: value and record for every sample, in order ----
 
-// The leading shape of an (..., width) array.
-std::vector<py::ssize_t> lead_of(const py::array& a) {
-  return std::vector<py::ssize_t>(a.shape(), a.shape() + a.ndim() - 1);
-}
-
 using keys_array = py::array_t<std::uint64_t, py::array::c_style | py::array::forcecast>;
 
 // Estimates (..., 3) for the traced L of each sample of b, each record going to `recorder`
@@ -413,17 +416,14 @@ template <template <typename> class E, typename Sample>
 farray finish(const estimator<E>& e, batch<Sample>& b, const farray& L, const py::object& recorder,
               const std::optional<keys_array>& keys) {
   if (b.maker != &e) throw py::value_error("finish: a batch this estimator did not begin");
-  if (!(rows_of(L, 3, "L") == b.s.size() && lead_of(L) == b.lead))
-    throw py::value_error("finish: L must have the batch's shape plus a last axis of 3");
+  require_rows(L, 3, b.lead, "finish: L must have the batch's shape plus a last axis of 3");
   if (keys && std::size_t(keys->size()) != b.s.size())
     throw py::value_error("finish: keys and the batch differ in length");
   if (!recorder.is_none() && b.recorded)
     throw py::value_error(
         "finish: this batch was recorded already (recording it again would learn it twice; "
         "recorder=None gives its estimates again)");
-  std::vector<py::ssize_t> shape = b.lead;
-  shape.push_back(3);
-  farray out(shape);
+  farray out = shaped_like(L, 3);
   const float* l = L.data();
   float* o = out.mutable_data();
   const std::size_t n = b.s.size();
@@ -440,9 +440,14 @@ farray finish(const estimator<E>& e, batch<Sample>& b, const farray& L, const py
   auto none = [](std::size_t) {};
   if (keys && !py::isinstance<staged>(recorder))
     throw py::value_error("finish: keys name paths of a StagedRecorder");
-  if (recorder.is_none()) {
-    smc::null_recorder rec;
-    e.owner->read([&] { run(rec, none); });
+  if (recorder.is_none()) {  // the estimates alone: value() reads the samples, not the cache
+    without_gil([&] {
+      std::visit(
+          [&](const auto& est) {
+            for (std::size_t i = 0; i < n; ++i) put3(o + 3 * i, est.value(b.s[i], row3(l, i)));
+          },
+          *e.est);
+    });
   } else if (py::isinstance<immediate>(recorder)) {
     immediate& r = recorder.cast<immediate&>();
     if (r.owner != e.owner) throw py::value_error("finish: a recorder of another cache");
@@ -452,10 +457,9 @@ farray finish(const estimator<E>& e, batch<Sample>& b, const farray& L, const py
     staged& r = recorder.cast<staged&>();
     if (r.owner != e.owner) throw py::value_error("finish: a recorder of another cache");
     const std::uint64_t* k = keys ? keys->data() : nullptr;
-    for (std::size_t i = 0; k && i < n; ++i)
-      if (k[i] >= staged::automatic) throw py::value_error("finish: keys must be < 2**63");
+    const std::uint64_t first = k ? 0 : r.owner->next_key.fetch_add(n);
     const claim hold(r);
-    e.owner->read([&] { run(r.rec, [&](std::size_t i) { r.enter(k, i); }); });
+    e.owner->read([&] { run(r.rec, [&](std::size_t i) { r.enter(k, first, i); }); });
   } else {
     throw py::type_error("finish: recorder must be None, an ImmediateRecorder or a StagedRecorder");
   }
@@ -481,8 +485,8 @@ std::unique_ptr<batch<Sample>> begin_batch(const estimator<E>& e, const py::arra
   return b;
 }
 
-// Binds finish(batch, L, recorder=None, keys=None) for the estimator class c.
-// Path keys as uint64: integers in [0, 2^63) (floats would be truncated into each other).
+// Path keys as uint64: integers in [0, 2^63) (floats would be truncated into each other; the
+// top bit is the automatic keys').
 std::optional<keys_array> keys_of(const py::object& keys) {
   if (keys.is_none()) return std::nullopt;
   const py::array a = py::array::ensure(keys);
@@ -494,7 +498,10 @@ std::optional<keys_array> keys_of(const py::object& keys) {
     for (py::ssize_t i = 0; i < k.size(); ++i)
       if (k.data()[i] < 0) throw py::value_error("finish: keys must be >= 0");
   }
-  return keys_array(a);
+  keys_array k(a);
+  for (py::ssize_t i = 0; i < k.size(); ++i)
+    if (k.data()[i] >= staged::automatic) throw py::value_error("finish: keys must be < 2**63");
+  return k;
 }
 
 // Binds finish(batch, L, recorder=None, keys=None) for the estimator class c.
@@ -542,9 +549,9 @@ void bind_inscatter(py::module_& m) {
           "begin",
           [](const est& e, farray x, farray wo, const phase& ph, farray u) {
             const std::size_t n = rows_of(x, 3, "x");
-            if (rows_of(wo, 3, "wo") != n || rows_of(u, 3, "u") != n || lead_of(wo) != lead_of(x) ||
-                lead_of(u) != lead_of(x))
-              throw py::value_error("begin: x, wo and u must have the same leading shape");
+            const char* shapes = "begin: x, wo and u must have the same leading shape";
+            require_rows(wo, 3, lead_of(x), shapes);
+            require_rows(u, 3, lead_of(x), shapes);
             require_unit_interval(u, "InscatterEstimator.begin");
             const float* xd = x.data();
             const float* wd = wo.data();
@@ -588,12 +595,13 @@ void bind_step(py::module_& m) {
               return k.size() == 1 ? std::size_t(0) : std::size_t(1);
             };
             const std::size_t st = per_step(k_t), ss = per_step(k_s);
-            if (rows_of(dir, 3, "dir") != n || rows_of(u, 4, "u") != n ||
-                lead_of(dir) != lead_of(x) || lead_of(u) != lead_of(x) ||
-                (st && std::size_t(k_t.size()) != n) || (ss && std::size_t(k_s.size()) != n))
-              throw py::value_error(
-                  "begin: x, dir and u must have the same leading shape, k_t and k_s one value "
-                  "per step or one for all");
+            const char* shapes =
+                "begin: x, dir and u must have the same leading shape, k_t and k_s one value per "
+                "step or one for all";
+            require_rows(dir, 3, lead_of(x), shapes);
+            require_rows(u, 4, lead_of(x), shapes);
+            if ((st && std::size_t(k_t.size()) != n) || (ss && std::size_t(k_s.size()) != n))
+              throw py::value_error(shapes);
             require_unit_interval(u, "StepEstimator.begin");
             const float* kt = k_t.data();
             const float* ks = k_s.data();
@@ -623,9 +631,9 @@ void bind_step(py::module_& m) {
 }  // namespace
 
 void bind_estimators(py::module_& m) {
-  m.attr("STRATEGIES") =
-      py::make_tuple(smc::is0_cv0::name(), smc::is0_cv1::name(), smc::is0_cv2::name(),
-                     smc::is1_cv0::name(), smc::is1_cv1::name(), smc::is1_cv2::name());
+  py::list names;
+  for (const char* n : strategy_names) names.append(n);
+  m.attr("STRATEGIES") = py::tuple(names);
   bind_phases(m);
   bind_batches(m);
   bind_recorders(m);

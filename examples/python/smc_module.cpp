@@ -118,14 +118,19 @@ void bind_tree(py::module_& m) {
           py::arg("u"), "Draws a leaf per u in [0, 1): (leaves, their probabilities).");
 }
 
-// How many of f(0), ..., f(n - 1) are true, called in order without the GIL.
-template <typename F>
-std::size_t count_true(std::size_t n, F&& f) {
+// How many of f(0), ..., f(n - 1) are true, called in order inside run(loop) (without the
+// GIL, or under a cache's lock).
+template <typename F, typename Run>
+std::size_t count_true(std::size_t n, F&& f, Run&& run) {
   std::size_t count = 0;
-  without_gil([&] {
+  run([&] {
     for (std::size_t i = 0; i < n; ++i) count += f(i) ? 1 : 0;
   });
   return count;
+}
+template <typename F>
+std::size_t count_true(std::size_t n, F&& f) {
+  return count_true(n, std::forward<F>(f), [](auto&& loop) { without_gil(loop); });
 }
 
 // An (H, W) array of value(k) over a leaf's cells (row t, column s).
@@ -351,15 +356,13 @@ void bind_radiance_cache(py::module_& m) {
             const float* xd = x.data();
             const float* wd = w.data();
             const float* Ld = L.data();
-            std::size_t accepted = 0;
-            s.change([&] {
-              for (std::size_t i = 0; i < n; ++i)
-                accepted +=
-                    s.cache.record<smc::cv_order::linear>(row3(xd, i), row3(wd, i), row3(Ld, i))
-                        ? 1
-                        : 0;
-            });
-            return accepted;
+            return count_true(
+                n,
+                [&](std::size_t i) {
+                  return s.cache.record<smc::cv_order::linear>(row3(xd, i), row3(wd, i),
+                                                               row3(Ld, i));
+                },
+                [&](auto&& loop) { s.change(loop); });
           },
           py::arg("x"), py::arg("w"), py::arg("L"),
           "Records radiance L arriving at points x from directions w (each (n, 3)), in order and "
